@@ -1,0 +1,35 @@
+# One-command set-up on a fresh machine: `make demo` (main job) and `make test` (test suite).
+PYTHON ?= python3
+VENV   ?= .venv
+PY     := $(VENV)/bin/python
+PIP    := $(VENV)/bin/pip
+STAMP  := $(VENV)/.installed
+export MUJOCO_GL ?= egl
+
+.PHONY: install demo test bench clean
+
+$(STAMP): pyproject.toml
+	@# Headless GL for MuJoCo's scene camera (EGL from Mesa); skipped when already present.
+	@if ! ldconfig -p | grep -q libEGL_mesa; then \
+	    (command -v apt-get >/dev/null && (apt-get update -qq && apt-get install -y -qq libegl1 libegl-mesa0 libgl1-mesa-dri libosmesa6 >/dev/null)) \
+	    || echo "warning: could not install Mesa EGL; scene-camera rendering will be unavailable"; fi
+	$(PYTHON) -m venv $(VENV)
+	$(PIP) install -q --upgrade pip
+	@# torch first, pinned: the CPU build is on local disk; an unpinned torch pulls a CUDA build.
+	$(PIP) install -q torch==2.13.0
+	$(PIP) install -q -e ".[rl,real,dev]"
+	touch $(STAMP)
+
+install: $(STAMP)
+
+demo: $(STAMP)
+	$(PY) -m tactilereflex_gym.cli demo
+
+test: $(STAMP)
+	$(PY) -m pytest -q -x --durations=15
+
+bench: $(STAMP)
+	for b in benchmarks/bench_*.py; do $(PY) $$b || exit 1; done
+
+clean:
+	rm -rf $(VENV) build *.egg-info .pytest_cache

@@ -1,0 +1,1 @@
+"""High-level policies: trajectory replay, scripted pour, teleoperation, SB3 models."""

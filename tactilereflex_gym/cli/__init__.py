@@ -1,0 +1,36 @@
+"""`tactilereflex` command line: one module per sub-command in this package.
+
+Each sub-command module defines ``add_parser(subparsers)`` (registering its parser and setting
+``func``) so that the features can be developed and imported independently.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+SUBCOMMANDS = ("demo", "calibrate", "ablation", "pour", "real", "bench")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="tactilereflex", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    for name in SUBCOMMANDS:
+        try:
+            module = importlib.import_module(f"tactilereflex_gym.cli.{name}")
+        except ModuleNotFoundError as exc:
+            if exc.name == f"tactilereflex_gym.cli.{name}":
+                continue  # sub-command not shipped in this build
+            raise
+        module.add_parser(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    return int(args.func(args) or 0)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

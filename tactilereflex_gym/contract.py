@@ -1,0 +1,65 @@
+"""The gripper/tactile contract shared by the MuJoCo and the real-robot envs.
+
+An env that the :class:`wrappers.TactileReflexWrapper` can sit on declares, on its unwrapped
+instance:
+
+* ``gripper_tactile_contract``: a :class:`GripperTactileContract` saying where the gripper
+  command sits in the flat ``Box`` action and where the tactile images sit in the observation;
+* ``tactile_frames() -> (left, right)``: the latest full-resolution grayscale uint8 frames
+  (H, W), image y axis along gravity when the gripper is upright;
+* ``gripper_state() -> (stroke_m, effort_counts)``: the latest measured gripper opening and effort.
+
+Actions are ``[arm command (arm_dim values), stroke position (m), effort (counts)]``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+STROKE_MAX_M = 0.07
+EFFORT_MAX = 5000.0
+
+ERR_NO_CONTRACT = (
+    "{env} does not declare the gripper/tactile contract: it needs a `gripper_tactile_contract` "
+    "attribute (tactilereflex_gym.contract.GripperTactileContract) and the methods {missing}. "
+    "See tactilereflex_gym/contract.py."
+)
+
+
+@dataclass(frozen=True)
+class GripperTactileContract:
+    arm_dim: int = 6
+    """Number of arm command values at the start of the action."""
+    stroke_index: int = 6
+    """Index of the gripper stroke position (m) in the action."""
+    effort_index: int = 7
+    """Index of the gripper effort (counts) in the action."""
+    stroke_range: tuple[float, float] = (0.0, STROKE_MAX_M)
+    effort_range: tuple[float, float] = (0.0, EFFORT_MAX)
+    tactile_key: str = "tactile"
+    """Observation key of the (2, h, w) uint8 tactile images given to the policy."""
+    gripper_key: str = "gripper"
+    """Observation key of the measured (stroke m, effort counts)."""
+
+
+@runtime_checkable
+class SupportsGripperTactile(Protocol):
+    gripper_tactile_contract: GripperTactileContract
+
+    def tactile_frames(self) -> tuple[np.ndarray, np.ndarray]: ...
+
+    def gripper_state(self) -> tuple[float, float]: ...
+
+
+def missing_contract_parts(env: object) -> list[str]:
+    """Names of the contract members ``env`` lacks (empty when it complies)."""
+    missing = []
+    if not isinstance(getattr(env, "gripper_tactile_contract", None), GripperTactileContract):
+        missing.append("gripper_tactile_contract")
+    for name in ("tactile_frames", "gripper_state"):
+        if not callable(getattr(env, name, None)):
+            missing.append(f"{name}()")
+    return missing

@@ -1,0 +1,227 @@
+"""Every parameter of TactileReflex in one dataclass (paper Sec. III, Table V).
+
+Units: stroke positions in metres (Piper stroke 0-0.07 m), effort in Piper effort counts
+(0-5000, 0.001 N*m), image quantities in pixels / grey levels of the full-resolution frame.
+
+The ``soft`` and ``hard`` presets carry the paper's Table V values, which were measured on the
+real MC-Tac sensors. The simulated sensor has its own noise statistics: run
+``tactilereflex calibrate`` and load the parameters file it writes rather than relying on a preset
+in simulation.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+FLOW_BACKENDS = ("farneback_roi", "farneback_full", "dis")
+
+ERR_UNKNOWN_PRESET = "unknown preset {name!r}: choose one of {choices}"
+ERR_UNKNOWN_FIELD = "unknown parameter(s) {names} in {source}; known parameters: {known}"
+ERR_NOT_FINITE = "parameter {name}={value!r} must be a finite number"
+ERR_INVALID = "invalid reflex parameters: {reason}"
+ERR_FILE_FORMAT = "cannot read reflex parameters from {path}: {reason}"
+
+
+@dataclass
+class ReflexParams:
+    """All tunable and calibrated quantities of the reflex.
+
+    Thresholds (``tau``, ``theta_s``, ``theta_q``, ``theta_c``, ``f_lim``, ``f_stop``) are outputs of
+    the noise-statistics calibration (:func:`tactilereflex_gym.reflex.calibrate_thresholds`).
+    """
+
+    # --- image processing (Sec. III-A) ---
+    tau: float = 6.0
+    """Noise floor on |I_t - I_ref| in grey levels (P98 of static pixel noise)."""
+    n_min: int = 200
+    """Minimum contact-support pixel count for a sensor to be 'in contact'."""
+    morph_kernel: int = 5
+    """Side of the square structuring element of the morphological opening (pixels, odd)."""
+    gamma: float = 1.5
+    """Sensitivity exponent of the tactile weight W = dI^gamma."""
+    alpha: float = 0.3
+    """EMA coefficient of the smoothed channels (release and protect)."""
+    ref_alpha: float = 0.1
+    """Rate at which I_ref follows the image during no-contact frames (1 = replace)."""
+
+    # --- shear / optical flow ---
+    flow_backend: str = "farneback_roi"
+    """One of FLOW_BACKENDS. Each backend needs its own calibration of theta_s / theta_q."""
+    flow_roi_margin: int = 24
+    """Pixels added around the contact support's bounding box for the ROI flow backends."""
+    flow_downscale: int = 1
+    """Integer downscale before flow (velocities rescaled to full-resolution pixels)."""
+
+    # --- thresholds (Sec. III-C) ---
+    theta_s: float = 0.20
+    """Slip threshold on raw per-sensor S_y (pixels/frame)."""
+    theta_q: float = 0.12
+    """Quiet-shear threshold on EMA max S_y (pixels/frame)."""
+    theta_c: float = -10.0
+    """CoP-decrease threshold on dC_y (pixels, negative)."""
+    f_lim: float = 45.0
+    """Force-protect limit on EMA max F_n (dimensionless proxy)."""
+    f_stop: float = 1.3
+    """Grasp-stop threshold on min(F_n_raw L, R) during CLOSING."""
+
+    # --- controller (Sec. III-B, Algorithm 1) ---
+    e_init: float = 1200.0
+    e_max: float = 5000.0
+    de_slip: float = 300.0
+    de_prot: float = 400.0
+    de_rel: float = 200.0
+    dp_slip: float = 0.0005
+    dp_prot: float = 0.0005
+    dp_rel: float = 0.00025
+    dp_max: float = 0.004
+    """Maximum total anti-slip stroke reduction below p_hold (m)."""
+    p_min: float = 0.0
+    p_open: float = 0.07
+    """Stroke commanded in IDLE when the policy asks to open (m)."""
+    close_step: float = 0.002
+    """Stroke decrease per cycle during CLOSING (m)."""
+    alpha_bg: float = 0.02
+    alpha_rel: float = 0.3
+
+    # --- provenance (free text, not used by the controller) ---
+    source: str = "default"
+    notes: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self.validate()
+
+    # ------------------------------------------------------------------ validation
+    def validate(self) -> None:
+        """Raise ``ValueError`` naming the first impossible setting."""
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, bool) or f.name in ("source", "notes", "flow_backend"):
+                continue
+            if isinstance(v, (int, float)) and not math.isfinite(v):
+                raise ValueError(ERR_NOT_FINITE.format(name=f.name, value=v))
+
+        def bad(reason: str) -> None:
+            raise ValueError(ERR_INVALID.format(reason=reason))
+
+        if self.flow_backend not in FLOW_BACKENDS:
+            bad(f"flow_backend={self.flow_backend!r}, expected one of {FLOW_BACKENDS}")
+        if not 0.0 < self.alpha <= 1.0:
+            bad(f"alpha={self.alpha} must be in (0, 1]")
+        for name in ("alpha_bg", "alpha_rel", "ref_alpha"):
+            if not 0.0 < getattr(self, name) <= 1.0:
+                bad(f"{name}={getattr(self, name)} must be in (0, 1]")
+        if self.gamma <= 0:
+            bad(f"gamma={self.gamma} must be > 0")
+        if self.tau < 0:
+            bad(f"tau={self.tau} must be >= 0 grey levels")
+        if self.n_min < 1:
+            bad(f"n_min={self.n_min} must be >= 1 pixel")
+        if self.morph_kernel < 1 or self.morph_kernel % 2 == 0:
+            bad(f"morph_kernel={self.morph_kernel} must be a positive odd number of pixels")
+        if self.flow_downscale < 1:
+            bad(f"flow_downscale={self.flow_downscale} must be >= 1")
+        if self.flow_roi_margin < 0:
+            bad(f"flow_roi_margin={self.flow_roi_margin} must be >= 0")
+        if self.theta_s <= 0 or self.theta_q <= 0:
+            bad(f"theta_s={self.theta_s} and theta_q={self.theta_q} must be > 0")
+        if self.theta_c >= 0:
+            bad(f"theta_c={self.theta_c} must be < 0 (a CoP decrease, pixels)")
+        if self.f_lim <= 0 or self.f_stop <= 0:
+            bad(f"f_lim={self.f_lim} and f_stop={self.f_stop} must be > 0")
+        if self.f_stop >= self.f_lim:
+            bad(f"f_stop={self.f_stop} must be below f_lim={self.f_lim}")
+        if not 0 <= self.e_init <= self.e_max <= 5000:
+            bad(f"need 0 <= e_init ({self.e_init}) <= e_max ({self.e_max}) <= 5000 effort counts")
+        if self.de_prot <= self.de_slip:
+            bad(
+                f"de_prot={self.de_prot} must exceed de_slip={self.de_slip} so that protect "
+                "co-triggering with anti-slip always lowers effort"
+            )
+        for name in ("de_slip", "de_prot", "de_rel", "dp_slip", "dp_prot", "dp_rel", "dp_max", "close_step"):
+            if getattr(self, name) <= 0:
+                bad(f"{name}={getattr(self, name)} must be > 0")
+        if not 0.0 <= self.p_min < self.p_open <= 0.07:
+            bad(f"need 0 <= p_min ({self.p_min}) < p_open ({self.p_open}) <= 0.07 m")
+
+    # ------------------------------------------------------------------ presets / io
+    @classmethod
+    def preset(cls, name: str) -> ReflexParams:
+        """Paper Table V values for the ``soft`` or ``hard`` cup (real MC-Tac sensor scale)."""
+        table = {
+            "soft": dict(theta_s=0.20, theta_q=0.12, theta_c=-10.0, f_lim=45.0, f_stop=1.3),
+            "hard": dict(theta_s=0.20, theta_q=0.10, theta_c=-3.5, f_lim=100.0, f_stop=5.5),
+        }
+        if name not in table:
+            raise ValueError(ERR_UNKNOWN_PRESET.format(name=name, choices=sorted(table)))
+        return cls(gamma=1.5, alpha=0.3, source=f"paper Table V ({name})", **table[name])
+
+    def replace(self, **changes: Any) -> ReflexParams:
+        """A validated copy with ``changes`` applied."""
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any], source: str = "dict") -> ReflexParams:
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ValueError(ERR_UNKNOWN_FIELD.format(names=unknown, source=source, known=sorted(known)))
+        return cls(**data)
+
+    def save(self, path: str | Path) -> Path:
+        """Write JSON (``.json``) or YAML (``.yaml``/``.yml``, needs PyYAML)."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        data = self.to_dict()
+        if path.suffix in (".yaml", ".yml"):
+            yaml = _import_yaml(path)
+            path.write_text(yaml.safe_dump(data, sort_keys=False))
+        else:
+            # repr-exact floats: json writes the shortest round-tripping representation
+            path.write_text(json.dumps(data, indent=2) + "\n")
+        return path
+
+    @classmethod
+    def load(cls, path: str | Path) -> ReflexParams:
+        path = Path(path)
+        if not path.is_file():
+            raise FileNotFoundError(
+                ERR_FILE_FORMAT.format(path=path, reason="no such file (run `tactilereflex calibrate` to make one)")
+            )
+        text = path.read_text()
+        try:
+            if path.suffix in (".yaml", ".yml"):
+                data = _import_yaml(path).safe_load(text)
+            else:
+                data = json.loads(text)
+        except Exception as exc:  # noqa: BLE001 - re-raised with the file named
+            raise ValueError(ERR_FILE_FORMAT.format(path=path, reason=exc)) from exc
+        if not isinstance(data, dict):
+            raise ValueError(ERR_FILE_FORMAT.format(path=path, reason="top level must be a mapping"))
+        return cls.from_dict(data, source=str(path))
+
+    @classmethod
+    def resolve(cls, spec: ReflexParams | str | Path | None) -> ReflexParams:
+        """Accept a ReflexParams, a preset name, or a path to a parameters file."""
+        if spec is None:
+            return cls()
+        if isinstance(spec, ReflexParams):
+            return spec
+        if isinstance(spec, str) and spec in ("soft", "hard"):
+            return cls.preset(spec)
+        return cls.load(spec)
+
+
+def _import_yaml(path: Path):
+    try:
+        import yaml
+    except ImportError as exc:  # pragma: no cover - depends on the environment
+        raise ImportError(f"{path}: YAML needs PyYAML (`pip install pyyaml`), or save as .json") from exc
+    return yaml

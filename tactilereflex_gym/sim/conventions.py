@@ -1,0 +1,19 @@
+"""Names and frames shared by the MJCF scene, the tactile camera model and the envs.
+
+Sensor frames: each fingertip has a site ``tactile_left`` / ``tactile_right`` at the centre of the
+gel's sensing surface. Site axes: +z is the gel's outward normal (towards the grasped object),
++x is the image x axis (columns, left to right) and +y is the image y axis (rows, top to bottom),
+which points along gravity when the gripper is upright.
+"""
+
+PAD_GEOMS = ("pad_left", "pad_right")
+"""Gel pad collision geoms (the only gripper geoms that touch the object)."""
+TACTILE_SITES = ("tactile_left", "tactile_right")
+SENSOR_SIDES = ("left", "right")
+
+OBJECT_GEOM_GROUP = 3
+"""Geom group of every geom of the grasped object (cup wall patches included): the tactile
+ray casts see only this group."""
+CUP_BODY = "cup"
+GEL_HALF_SIZE = (0.012, 0.009)
+"""Half extents (x, y) of the gel sensing area in metres, 4:3 like the 640x480 image."""

@@ -1,0 +1,1 @@
+"""Gymnasium wrappers: the TactileReflex safety layer, the frozen-effort baseline, telemetry."""
