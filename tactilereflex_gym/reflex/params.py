@@ -54,8 +54,24 @@ class ReflexParams:
     """One of FLOW_BACKENDS. Each backend needs its own calibration of theta_s / theta_q."""
     flow_roi_margin: int = 24
     """Pixels added around the contact support's bounding box for the ROI flow backends."""
-    flow_downscale: int = 1
-    """Integer downscale before flow (velocities rescaled to full-resolution pixels)."""
+    flow_downscale: int = 2
+    """Integer downscale of the ROI before flow (S_y is rescaled to full-resolution pixels).
+
+    Ignored by ``farneback_full``, which is the paper's full-resolution reference."""
+    farneback_levels: int = 3
+    """Farneback pyramid levels (OpenCV's standard settings 0.5/3/15/3/5/1.2 are the reference)."""
+    farneback_winsize: int = 15
+    farneback_iterations: int = 3
+    farneback_poly_n: int = 5
+    farneback_poly_sigma: float = 1.2
+    dis_preset: str = "ultrafast"
+    """DIS preset for the ``dis`` backend: ultrafast, fast or medium."""
+    parallel_sensors: bool = True
+    """Process the two sensors in two threads (OpenCV releases the GIL)."""
+    brightness_compensation: bool = True
+    """Subtract the frame-wide median of I - I_ref before |.|, cancelling global brightness shifts."""
+    max_support_fraction: float = 0.9
+    """A support covering more of the frame than this marks the frame implausible (fails closed)."""
 
     # --- thresholds (Sec. III-C) ---
     theta_s: float = 0.20
@@ -100,7 +116,7 @@ class ReflexParams:
         """Raise ``ValueError`` naming the first impossible setting."""
         for f in fields(self):
             v = getattr(self, f.name)
-            if isinstance(v, bool) or f.name in ("source", "notes", "flow_backend"):
+            if isinstance(v, bool) or f.name in ("source", "notes", "flow_backend", "dis_preset"):
                 continue
             if isinstance(v, (int, float)) and not math.isfinite(v):
                 raise ValueError(ERR_NOT_FINITE.format(name=f.name, value=v))
@@ -127,6 +143,14 @@ class ReflexParams:
             bad(f"flow_downscale={self.flow_downscale} must be >= 1")
         if self.flow_roi_margin < 0:
             bad(f"flow_roi_margin={self.flow_roi_margin} must be >= 0")
+        if self.dis_preset not in ("ultrafast", "fast", "medium"):
+            bad(f"dis_preset={self.dis_preset!r}, expected one of ultrafast, fast, medium")
+        if self.farneback_levels < 1 or self.farneback_iterations < 1:
+            bad("farneback_levels and farneback_iterations must be >= 1")
+        if self.farneback_winsize < 3 or self.farneback_poly_n not in (5, 7) or self.farneback_poly_sigma <= 0:
+            bad("need farneback_winsize >= 3, farneback_poly_n in (5, 7), farneback_poly_sigma > 0")
+        if not 0.0 < self.max_support_fraction <= 1.0:
+            bad(f"max_support_fraction={self.max_support_fraction} must be in (0, 1]")
         if self.theta_s <= 0 or self.theta_q <= 0:
             bad(f"theta_s={self.theta_s} and theta_q={self.theta_q} must be > 0")
         if self.theta_c >= 0:

@@ -17,3 +17,22 @@ ray casts see only this group."""
 CUP_BODY = "cup"
 GEL_HALF_SIZE = (0.012, 0.009)
 """Half extents (x, y) of the gel sensing area in metres, 4:3 like the 640x480 image."""
+
+# --- extensions by the simulator (names used by sim/scene.py, sim/world.py and the envs) ---
+OBJECT_VISUAL_GROUP = 1
+"""Visual-only geoms (the cup's rigid shell drawing, the water drawing): not seen by the tactile
+rays, so the rays see the compliant wall patch, which is what the pad touches."""
+GRIP_SITE = "grip_center"
+"""Site midway between the two pad surfaces; its frame is the gripper frame (z approach, y closing
+axis towards the left pad, x towards gravity when upright)."""
+STROKE_TENDON = "stroke"
+"""Fixed tendon = left + right finger joint = opening between the two pad surfaces (m)."""
+GRIPPER_ACTUATOR = "gripper"
+FINGER_JOINTS = ("finger_left", "finger_right")
+WALL_BODIES = ("wall_left", "wall_right")
+"""Soft cup wall patches under the left / right pad (absent on a rigid cup)."""
+SUPPORT_BODY = "support"
+TARGET_BODY = "target"
+LIQUID_BODY = "liquid"
+TIMESTEP = 0.002
+"""Physics step (s)."""

@@ -1,22 +1,61 @@
-"""Simulated camera-based tactile sensors (PLACEHOLDER interface, replaced by the tactile-sensor work).
+"""Simulated camera-based tactile sensors (MC-Tac-like) on both fingertips.
 
-The real implementation renders both gels from the MuJoCo contact state; this placeholder only
-fixes the interface so the envs can be built against it.
+``TactileSensorModel.render(data)`` turns the MuJoCo contact state into two grayscale gel images:
+
+1. per pad, a grid of rays from a pinhole behind the gel (``mj_multiRay``, object geom group only)
+   gives the gap to the object surface and object-fixed surface coordinates of every hit;
+2. the pad's normal force sets the gel indentation ``delta = k * Fn**n``; local depth is
+   ``max(0, delta - (gap - min gap))`` (force-driven, so it does not depend on solver penetration);
+3. brightness = gel background (speckle, optional markers) + depth brightness + directional shading
+   + the object's surface texture where the gel is pressed, all warped by the gel's elastic shear
+   (tangential load and twist); the texture is sampled at object-surface coordinates, so slip moves
+   image content even at constant load;
+4. vignetting, per-frame gain flicker and jitter, Gaussian pixel noise; uint8.
+
+The images are a pure function of the MuJoCo states rendered since :meth:`reset` and of the seed
+given to it: the only memory is the gel's shear play (hysteresis) state, besides the seeded noise
+stream.
+Parameters: :class:`~tactilereflex_gym.sim.tactile_config.TactileConfig` (units documented there).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+import warnings
 
+import cv2
 import mujoco
 import numpy as np
 
+from tactilereflex_gym.sim.conventions import GEL_HALF_SIZE
+from tactilereflex_gym.sim.tactile_config import ERR_CONFIG, RANDOMIZED_FIELDS, TactileConfig
+from tactilereflex_gym.sim.tactile_contact import PadContact, PadContactProbe
+from tactilereflex_gym.sim.tactile_patterns import (
+    TEXELS_PER_FEATURE,
+    TEXTURE_TEXELS,
+    NoiseBank,
+    gel_speckle,
+    marker_layer,
+    tileable_noise,
+    vignette_gain,
+)
 
-@dataclass
-class TactileConfig:
-    width: int = 640
-    height: int = 480
-    noise_std: float = 2.0
+__all__ = ["TactileConfig", "TactileSensorModel", "RANDOMIZED_FIELDS", "ERR_CONFIG", "ERR_RNG",
+           "WARN_NONFINITE"]
+
+ERR_RNG = "TactileSensorModel.reset needs a numpy Generator (the env's np_random), got {got!r}"
+WARN_NONFINITE = (
+    "non-finite MuJoCo contact state; rendering no-contact tactile images for this frame "
+    "(the physics is probably unstable)"
+)
+
+
+def _grid_for(pixels: int, requested: int) -> int:
+    """Largest grid count <= requested (and <= pixels) that divides the pixel count."""
+    n = max(1, min(requested, pixels))
+    while pixels % n:
+        n -= 1
+    return n
 
 
 class TactileSensorModel:
@@ -25,16 +64,194 @@ class TactileSensorModel:
     def __init__(self, model: mujoco.MjModel, config: TactileConfig | None = None) -> None:
         self.model = model
         self.config = config or TactileConfig()
-        self._rng = np.random.default_rng(0)
-
-    def reset(self, rng: np.random.Generator) -> None:
-        """Re-draw per-episode randomisation from the env's ``np_random``."""
-        self._rng = rng
-
-    def render(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
         c = self.config
-        out = []
+        self.width, self.height = int(c.width), int(c.height)
+        gx, gy = c.grid()
+        self.nx = _grid_for(self.width, gx)
+        self.ny = _grid_for(self.height, gy)
+        self.cx, self.cy = self.width // self.nx, self.height // self.ny
+        hx, hy = GEL_HALF_SIZE
+        self.px_per_m = self.width / (2 * hx)
+        self.cell_m = 2 * hx / self.nx
+        self.texel_m = c.texture_size_m / TEXELS_PER_FEATURE
+        self.probe = PadContactProbe(model, (self.nx, self.ny), c.ray_origin_depth_m, c.ray_cutoff_m,
+                                     texture_period_m=TEXTURE_TEXELS * self.texel_m)
+        # grid node positions in full-resolution pixels (the node is the centre of its cell)
+        self.node_x = ((np.arange(self.nx) + 0.5) * self.cx - 0.5).astype(np.float32)
+        self.node_y = ((np.arange(self.ny) + 0.5) * self.cy - 0.5).astype(np.float32)
+        self.gpx, self.gpy = np.meshgrid(self.node_x, self.node_y)
+        self.base_x, self.base_y = np.meshgrid(np.arange(self.width, dtype=np.float32),
+                                               np.arange(self.height, dtype=np.float32))
+        self._cell_ix, self._cell_iy = np.meshgrid(np.arange(self.nx, dtype=np.float32),
+                                                   np.arange(self.ny, dtype=np.float32))
+        self._affine_design = np.stack([self.gpx.ravel(), self.gpy.ravel(), np.ones(self.gpx.size)], axis=1)
+        self.last_contacts: tuple[PadContact, PadContact] | None = None
+        self.reset(np.random.default_rng(0))
+
+    # ------------------------------------------------------------------ episode set-up
+    def reset(self, np_random: np.random.Generator) -> None:
+        """Re-draw the per-episode randomisation (sensor parameters, patterns, noise) from ``np_random``."""
+        if not isinstance(np_random, np.random.Generator):
+            raise TypeError(ERR_RNG.format(got=np_random))
+        self.params = self.config.randomized(np_random)
+        p = self.params
+        seed = int(np_random.integers(2**63 - 1))
+        rng = np.random.default_rng(seed)
+        self._rng = np.random.default_rng(rng.integers(2**63 - 1))
+        h, w = self.height, self.width
+        self.vignette = vignette_gain(h, w, p.vignette)
+        self.textures, self.gels_v, self.noise = [], [], []
+        self._load_state = [np.zeros(2), np.zeros(2)]   # per pad: the gel's (ft, tz) after play
+        self._twist_state = [0.0, 0.0]
+        markers = marker_layer(h, w, p.marker_spacing_m * self.px_per_m, p.marker_radius_m * self.px_per_m)
         for _ in range(2):
-            img = 110.0 + self._rng.normal(0.0, c.noise_std, (c.height, c.width))
-            out.append(np.clip(img, 0, 255).astype(np.uint8))
-        return out[0], out[1]
+            tile = tileable_noise(rng, TEXTURE_TEXELS, TEXELS_PER_FEATURE) * np.float32(p.texture_contrast_grey)
+            # 2x2 copies of the periodic tile: coordinates shifted into [0, T) stay inside the image,
+            # which keeps cv2.remap on its fast (no border handling) path
+            self.textures.append(np.ascontiguousarray(np.tile(tile, (2, 2))))
+            gel = (np.float32(p.background_grey)
+                   + gel_speckle(rng, h, w, p.speckle_size_m * self.px_per_m) * np.float32(p.speckle_contrast_grey)
+                   + markers * np.float32(p.marker_contrast_grey))
+            # vignetting is camera-fixed; warping the vignetted gel (smooth gain) is a negligible error
+            self.gels_v.append((gel * self.vignette).astype(np.float32))
+            self.noise.append(NoiseBank(rng, h, w, p.noise_std_grey))
+
+    # ------------------------------------------------------------------ rendering
+    def render(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
+        """Both tactile images (left, right): uint8 (height, width), y along gravity when upright."""
+        contacts = self.probe.read(data)
+        self.last_contacts = contacts
+        return self._render_pad(contacts[0], 0), self._render_pad(contacts[1], 1)
+
+    def _up(self, grid: np.ndarray, roi: tuple[int, int, int, int], extrapolate: bool) -> np.ndarray:
+        """Bilinear upsampling of grid cells ``roi`` = (row0, row1, col0, col1) to full resolution.
+
+        The border is padded by one node (linear extrapolation or replication) so that edge pixels
+        interpolate instead of clamping; integer cell sizes keep node centres exact.
+        """
+        if extrapolate:
+            g = np.empty((self.ny + 2, self.nx + 2), np.float32)
+            g[1:-1, 1:-1] = grid
+            g[1:-1, 0] = 2 * grid[:, 0] - grid[:, 1]
+            g[1:-1, -1] = 2 * grid[:, -1] - grid[:, -2]
+            g[0] = 2 * g[1] - g[2]
+            g[-1] = 2 * g[-2] - g[-3]
+        else:
+            g = cv2.copyMakeBorder(grid.astype(np.float32), 1, 1, 1, 1, cv2.BORDER_REPLICATE)
+        r0, r1, c0, c1 = roi
+        sub = g[r0:r1 + 2, c0:c1 + 2]
+        big = cv2.resize(sub, ((c1 - c0 + 2) * self.cx, (r1 - r0 + 2) * self.cy), interpolation=cv2.INTER_LINEAR)
+        return np.ascontiguousarray(big[self.cy:self.cy + (r1 - r0) * self.cy, self.cx:self.cx + (c1 - c0) * self.cx])
+
+    def _pixels(self, roi: tuple[int, int, int, int]) -> tuple[slice, slice]:
+        r0, r1, c0, c1 = roi
+        return slice(r0 * self.cy, r1 * self.cy), slice(c0 * self.cx, c1 * self.cx)
+
+    @staticmethod
+    def _bbox(mask: np.ndarray) -> tuple[int, int, int, int]:
+        rows = np.flatnonzero(mask.any(1))
+        cols = np.flatnonzero(mask.any(0))
+        return int(rows[0]), int(rows[-1]) + 1, int(cols[0]), int(cols[-1]) + 1
+
+    def _depth(self, c: PadContact) -> np.ndarray:
+        p = self.params
+        hit = np.isfinite(c.gap)
+        if not (c.fn > 0 and hit.any()):
+            return np.zeros((self.ny, self.nx), np.float32)
+        delta = min(p.max_indent_m, p.indent_gain_m * c.fn ** p.indent_exponent)
+        gap = np.where(hit, c.gap, np.inf)
+        depth = np.clip(delta - (gap - gap[hit].min()), 0.0, None)
+        depth[~hit] = 0.0
+        return depth.astype(np.float32)
+
+    def _play(self, c: PadContact, side: int, contact: bool) -> tuple[np.ndarray, float]:
+        """Tangential load and twist the gel responds to: play operators on the contact loads."""
+        p = self.params
+        if not contact:
+            self._load_state[side] = np.zeros(2)
+            self._twist_state[side] = 0.0
+            return self._load_state[side], 0.0
+        state = self._load_state[side]
+        gap = c.ft - state
+        norm = float(np.hypot(*gap))
+        if norm > p.shear_hysteresis_n:
+            state = c.ft - gap * (p.shear_hysteresis_n / norm)
+        self._load_state[side] = state
+        tw = self._twist_state[side]
+        tw = float(np.clip(tw, c.tz - p.twist_hysteresis_nm, c.tz + p.twist_hysteresis_nm))
+        self._twist_state[side] = tw
+        return state, tw
+
+    def _render_pad(self, c: PadContact, side: int) -> np.ndarray:
+        p, rng = self.params, self._rng
+        finite = (math.isfinite(c.fn) and np.all(np.isfinite(c.ft)) and math.isfinite(c.tz)
+                  and not np.isnan(c.gap).any())
+        if not finite:
+            warnings.warn(WARN_NONFINITE, RuntimeWarning, stacklevel=3)
+            c = PadContact(0.0, np.zeros(2), 0.0, np.full_like(c.gap, np.inf), np.full_like(c.surf, np.nan))
+        depth = self._depth(c)
+        ft, tz = self._play(c, side, bool(depth.max() > 0))
+        gain = 1.0 + p.gain_flicker_std * float(rng.standard_normal())
+        jx, jy = (float(v) for v in p.jitter_std_m * self.px_per_m * rng.standard_normal(2))
+        noise = self.noise[side].draw(rng)
+        if not depth.max() > 0:
+            return cv2.addWeighted(self.gels_v[side], gain, noise, 1.0, 0.0, dtype=cv2.CV_8U)
+
+        # elastic displacement of the gel surface (full-res pixels), spread around the contact; the
+        # jitter is micro-vibration of the held object, so it also lives where the object touches
+        sigma = max(p.shear_spread_m / self.cell_m, 0.5)
+        wgt = cv2.GaussianBlur(depth, (0, 0), sigma, borderType=cv2.BORDER_CONSTANT)
+        wgt /= max(float(wgt.max()), 1e-12)
+        total = float(depth.sum())
+        cxp = float((depth * self.gpx).sum() / total)
+        cyp = float((depth * self.gpy).sum() / total)
+        theta = p.twist_compliance_rad_per_nm * tz
+        sx, sy = (float(v) for v in ft * p.shear_compliance_m_per_n * self.px_per_m)
+        ux = (wgt * (sx + jx - theta * (self.gpy - cyp))).astype(np.float32)
+        uy = (wgt * (sy + jy + theta * (self.gpx - cxp))).astype(np.float32)
+
+        img = self.gels_v[side].copy()
+        roi = self._bbox(wgt > 0.02)
+        rs, cs = self._pixels(roi)
+        map_x = self.base_x[rs, cs] - self._up(ux, roi, True)
+        map_y = self.base_y[rs, cs] - self._up(uy, roi, True)
+        img[rs, cs] = cv2.remap(self.gels_v[side], map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
+        croi = self._bbox(depth > 0)
+        rs, cs = self._pixels(croi)
+        img[rs, cs] += self._contact_layer(c, depth, ux, uy, side, croi) * self.vignette[rs, cs]
+        return cv2.addWeighted(img, gain, noise, 1.0, 0.0, dtype=cv2.CV_8U)
+
+    def _contact_layer(self, c: PadContact, depth: np.ndarray, ux: np.ndarray, uy: np.ndarray,
+                       side: int, roi: tuple[int, int, int, int]) -> np.ndarray:
+        """Depth brightness + shading + object texture imprint in ``roi`` (grey levels, before vignette)."""
+        p = self.params
+        gy_, gx_ = np.gradient(depth, self.cell_m)
+        light = (math.cos(p.light_angle_rad), math.sin(p.light_angle_rad))
+        overlay = (p.depth_gain_grey_per_mm * 1e3) * depth + p.shading_gain_grey * (gx_ * light[0] + gy_ * light[1])
+        vis = np.clip(depth / p.texture_full_depth_m, 0.0, 1.0)
+        # the imprint lives on the gel surface, so it is carried by the gel's shear too (this is what
+        # moves the centre of pressure when the tangential load changes)
+        mx = (self._cell_ix - ux / self.cx).astype(np.float32)
+        my = (self._cell_iy - uy / self.cy).astype(np.float32)
+        overlay = cv2.remap(overlay.astype(np.float32), mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
+        vis = cv2.remap(vis.astype(np.float32), mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
+
+        hit = np.isfinite(c.surf[..., 0]).ravel()
+        tex = c.surf.reshape(-1, 2) / self.texel_m
+        design = self._affine_design[hit]
+        # least-squares affine fit via the 3x3 normal equations (regularised: a line of hits is rank 2)
+        ata = design.T @ design
+        coef = np.linalg.solve(ata + 1e-9 * np.trace(ata) * np.eye(3), design.T @ tex[hit])
+        # misses take the affine fit, so interpolation near the contact edge stays on the surface
+        tex = np.where(hit[:, None], tex, self._affine_design @ coef)
+        jac = coef[:2]                                    # d(texel)/d(pixel)
+        ts = tex[:, 0].reshape(self.ny, self.nx) - (jac[0, 0] * ux + jac[1, 0] * uy)
+        tt = tex[:, 1].reshape(self.ny, self.nx) - (jac[0, 1] * ux + jac[1, 1] * uy)
+        ts -= math.floor(float(ts.min()) / TEXTURE_TEXELS) * TEXTURE_TEXELS
+        tt -= math.floor(float(tt.min()) / TEXTURE_TEXELS) * TEXTURE_TEXELS
+        tex_img = cv2.remap(self.textures[side], self._up(ts.astype(np.float32), roi, True),
+                            self._up(tt.astype(np.float32), roi, True), cv2.INTER_LINEAR,
+                            borderMode=cv2.BORDER_WRAP)
+        layer = self._up(overlay.astype(np.float32), roi, False)
+        layer += self._up(vis.astype(np.float32), roi, False) * tex_img
+        return layer

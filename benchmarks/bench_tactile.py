@@ -1,0 +1,86 @@
+"""Speed of the simulated tactile sensors: both images per call, on one core.
+
+Targets (issue 4): <= 10 ms at 640x480 and <= 2 ms at 160x120 for both sensors; a full env step
+with both images >= 100 steps/s at 640x480 and >= 400 steps/s at 160x120.
+
+    MUJOCO_GL=egl .venv/bin/python benchmarks/bench_tactile.py [--frames 200] [--env]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import cv2
+import mujoco
+import numpy as np
+
+from tactilereflex_gym.sim.tactile import TactileConfig, TactileSensorModel
+from tactilereflex_gym.sim.tactile_testscene import build_test_scene, squeeze
+
+
+def bench_render(size: tuple[int, int], frames: int, contact: bool) -> float:
+    """Median milliseconds per render() call (both sensors)."""
+    model, data = build_test_scene()
+    if contact:
+        squeeze(model, data, 2.0, 0.5)
+    sensor = TactileSensorModel(model, TactileConfig(width=size[0], height=size[1]))
+    sensor.reset(np.random.default_rng(0))
+    times = []
+    for _ in range(frames):
+        mujoco.mj_step(model, data)
+        t0 = time.perf_counter()
+        sensor.render(data)
+        times.append(time.perf_counter() - t0)
+    return 1e3 * float(np.median(times))
+
+
+def bench_env(size: tuple[int, int], steps: int) -> float | None:
+    """Env steps per second of the calibration-protocol env with both images, or None if absent."""
+    try:
+        import gymnasium
+
+        from tactilereflex_gym.envs.registration import register_envs
+        register_envs()
+        env = gymnasium.make("TactileReflex/CalibrationProtocol-v0",
+                             tactile=TactileConfig(width=size[0], height=size[1]))
+    except Exception as exc:  # noqa: BLE001 - the env is another engineer's; report and go on
+        print(f"  env benchmark skipped: {exc}")
+        return None
+    env.reset(seed=0)
+    action = env.action_space.sample() * 0 + env.unwrapped.hold_action() \
+        if hasattr(env.unwrapped, "hold_action") else None
+    t0 = time.perf_counter()
+    n = 0
+    for _ in range(steps):
+        _, _, term, trunc, _ = env.step(action if action is not None else env.action_space.sample())
+        n += 1
+        if term or trunc:
+            env.reset()
+    rate = n / (time.perf_counter() - t0)
+    env.close()
+    return rate
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--frames", type=int, default=200)
+    ap.add_argument("--env", action="store_true", help="also time full env steps (needs the sim env)")
+    ap.add_argument("--threads", type=int, default=1, help="OpenCV threads (1 = one core)")
+    args = ap.parse_args()
+    cv2.setNumThreads(args.threads)
+    print(f"tactile render, both sensors, OpenCV threads={args.threads} (median of {args.frames} frames)")
+    for size, target in (((640, 480), 10.0), ((160, 120), 2.0)):
+        for contact in (True, False):
+            ms = bench_render(size, args.frames, contact)
+            label = "contact   " if contact else "no contact"
+            print(f"  {size[0]}x{size[1]} {label}: {ms:6.2f} ms  (target <= {target} ms)")
+    if args.env:
+        for size, target in (((640, 480), 100), ((160, 120), 400)):
+            rate = bench_env(size, 200)
+            if rate is not None:
+                print(f"  env step {size[0]}x{size[1]}: {rate:6.1f} steps/s  (target >= {target})")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,61 @@
+"""Behaviour cloning (torch) from a local Minari dataset, evaluated in the env with the reflex.
+
+    python examples/train_bc.py --data data/demos --dataset-id tactilereflex/pour-replay-v0 \
+        --epochs 20 --out runs/bc --eval-episodes 10
+
+Writes runs/bc/bc_model.pt + bc_spec.json (load with policies.bc.BCPolicy) and
+runs/bc/bc_report.json (loss per epoch, evaluation success rate, deformations, drops).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+from policies.bc import BCPolicy, save_bc_bundle, train_bc
+from policies.demos import dataset_summary, load_demonstrations
+from policies.evaluation import evaluate_policy
+from policies.learning_env import LearningEnvConfig
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--data", required=True, help="local folder holding the Minari dataset")
+    p.add_argument("--dataset-id", default="tactilereflex/pour-replay-v0")
+    p.add_argument("--epochs", type=int, default=20)
+    p.add_argument("--batch-size", type=int, default=64)
+    p.add_argument("--lr", type=float, default=1e-3)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--eval-episodes", type=int, default=10)
+    p.add_argument("--reflex", choices=("on", "off"), default="on", help="reflex during evaluation")
+    p.add_argument("--out", default="runs/bc")
+    args = p.parse_args(argv)
+
+    import torch
+
+    torch.set_num_threads(1)
+    dataset = load_demonstrations(args.data, args.dataset_id)
+    recorded = dataset_summary(dataset)
+    cfg = LearningEnvConfig.from_dict(recorded["env_config"])
+    t0 = time.perf_counter()
+    net, losses = train_bc(dataset, epochs=args.epochs, batch_size=args.batch_size, lr=args.lr, seed=args.seed)
+    train_s = time.perf_counter() - t0
+    out = save_bc_bundle(args.out, net, cfg, dataset.action_space, extra={"dataset_id": args.dataset_id})
+    report = {"dataset_id": args.dataset_id, "steps": dataset.total_steps, "losses": losses, "train_s": train_s,
+              "demonstrator_success_rate": recorded.get("success_rate")}
+    if args.eval_episodes > 0:
+        eval_cfg = LearningEnvConfig.from_dict(dict(cfg.to_dict(), reflex=args.reflex == "on"))
+        res = evaluate_policy(BCPolicy(out), eval_cfg, n_episodes=args.eval_episodes, seed=args.seed + 50_000)
+        report["eval"] = res
+        print(f"BC evaluation ({args.eval_episodes} episodes, reflex {args.reflex}): "
+              f"success {res['success_rate']:.0%}, deformed {res['deformed']}, dropped {res['dropped']}")
+    Path(out, "bc_report.json").write_text(json.dumps(report, indent=2, default=float))
+    print(f"loss {losses[0]:.4f} -> {losses[-1]:.4f} in {train_s:.1f} s; saved {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,179 @@
+"""Behaviour cloning in torch from a recorded Minari dataset, and the policy that deploys the result.
+
+The network maps the policy observation (tactile images through a small CNN, proprioception and
+phase, or the lowdim proxies) to the *normalised* env action ``u`` in [-1, 1]^8 (absolute mapping of
+:class:`policies.ActionMapping`), trained with mean-squared error. A BC bundle folder holds
+``bc_model.pt`` (state dict) and ``bc_spec.json`` (env config, action bounds, network sizes).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+
+from .actions import ActionMapping
+from .learning_env import LearningEnvConfig
+from .observations import PolicyObservation
+
+BC_MODEL_FILE = "bc_model.pt"
+BC_SPEC_FILE = "bc_spec.json"
+
+ERR_EMPTY_DATASET = "the dataset has no steps to learn from: record demonstrations first"
+ERR_BC_BUNDLE = "{path} is not a BC bundle: it lacks {missing}; train one with examples/train_bc.py"
+ERR_BC_ARGS = "epochs and batch_size must be positive integers; got epochs={epochs!r}, batch_size={batch!r}"
+
+VECTOR_KEYS = ("arm_qpos", "gripper", "phase", "proxies")
+
+
+class BCNet(nn.Module):
+    """CNN over (2, h, w) uint8 tactile (optional) + MLP over the vector features -> tanh action."""
+
+    def __init__(self, vector_dim: int, tactile_shape: tuple[int, int, int] | None, hidden: int = 128) -> None:
+        super().__init__()
+        self.tactile_shape = tactile_shape
+        feat = vector_dim
+        if tactile_shape is not None:
+            c, h, w = tactile_shape
+            self.cnn = nn.Sequential(
+                nn.Conv2d(c, 16, 5, stride=2),
+                nn.ReLU(),
+                nn.Conv2d(16, 32, 3, stride=2),
+                nn.ReLU(),
+                nn.AdaptiveAvgPool2d((3, 4)),
+                nn.Flatten(),
+            )
+            feat += 32 * 3 * 4
+        self.head = nn.Sequential(
+            nn.Linear(feat, hidden), nn.ReLU(), nn.Linear(hidden, hidden), nn.ReLU(), nn.Linear(hidden, 8), nn.Tanh()
+        )
+
+    def forward(self, vec: torch.Tensor, tactile: torch.Tensor | None = None) -> torch.Tensor:
+        parts = [vec]
+        if self.tactile_shape is not None:
+            parts.append(self.cnn(tactile.float() / 255.0))
+        return self.head(torch.cat(parts, dim=1))
+
+
+def _vector(obs: dict[str, np.ndarray]) -> np.ndarray:
+    """Concatenate the vector features in a fixed order (batch axis first)."""
+    return np.concatenate([np.asarray(obs[k], np.float32) for k in VECTOR_KEYS if k in obs], axis=-1)
+
+
+def dataset_arrays(dataset: Any) -> tuple[np.ndarray, np.ndarray | None, np.ndarray]:
+    """(vector features, tactile or None, env actions) of every step of a Minari dataset."""
+    vecs, tacs, acts = [], [], []
+    for ep in dataset.iterate_episodes():
+        n = len(ep.actions)
+        obs = {k: np.asarray(v)[:n] for k, v in ep.observations.items()}  # obs has n+1 entries
+        vecs.append(_vector(obs))
+        if "tactile" in obs:
+            tacs.append(obs["tactile"])
+        acts.append(np.asarray(ep.actions, np.float32))
+    if not acts or sum(len(a) for a in acts) == 0:
+        raise ValueError(ERR_EMPTY_DATASET)
+    return np.concatenate(vecs), (np.concatenate(tacs) if tacs else None), np.concatenate(acts)
+
+
+def normalise_actions(actions: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.ndarray:
+    """Inverse of the absolute :class:`ActionMapping`: env actions -> [-1, 1]."""
+    return np.clip(2.0 * (actions - low) / (high - low) - 1.0, -1.0, 1.0).astype(np.float32)
+
+
+def train_bc(
+    dataset: Any,
+    epochs: int = 10,
+    batch_size: int = 64,
+    lr: float = 1e-3,
+    seed: int = 0,
+) -> tuple[BCNet, list[float]]:
+    """Fit a :class:`BCNet` to the dataset; returns the net and the mean loss of each epoch."""
+    if not (isinstance(epochs, int) and epochs > 0 and isinstance(batch_size, int) and batch_size > 0):
+        raise ValueError(ERR_BC_ARGS.format(epochs=epochs, batch=batch_size))
+    torch.manual_seed(seed)
+    rng = np.random.default_rng(seed)
+    vec, tac, act = dataset_arrays(dataset)
+    space = dataset.action_space
+    target = normalise_actions(act, space.low, space.high)
+    net = BCNet(vec.shape[1], tuple(tac.shape[1:]) if tac is not None else None)
+    opt = torch.optim.Adam(net.parameters(), lr=lr)
+    vec_t, tgt_t = torch.from_numpy(vec), torch.from_numpy(target)
+    tac_t = torch.from_numpy(tac) if tac is not None else None
+    losses = []
+    for _ in range(epochs):
+        order = rng.permutation(len(vec))
+        total = 0.0
+        for start in range(0, len(order), batch_size):
+            idx = torch.from_numpy(order[start : start + batch_size])
+            pred = net(vec_t[idx], tac_t[idx] if tac_t is not None else None)
+            loss = nn.functional.mse_loss(pred, tgt_t[idx])
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            total += loss.item() * len(idx)
+        losses.append(total / len(order))
+    return net, losses
+
+
+def save_bc_bundle(folder: str | Path, net: BCNet, cfg: LearningEnvConfig, action_space: Any, extra: dict | None = None) -> Path:
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    torch.save(net.state_dict(), folder / BC_MODEL_FILE)
+    spec = {
+        "env_config": cfg.to_dict(),
+        "action_low": np.asarray(action_space.low).tolist(),
+        "action_high": np.asarray(action_space.high).tolist(),
+        "vector_dim": net.head[0].in_features - (32 * 3 * 4 if net.tactile_shape else 0),
+        "tactile_shape": list(net.tactile_shape) if net.tactile_shape else None,
+        "extra": extra or {},
+    }
+    (folder / BC_SPEC_FILE).write_text(json.dumps(spec, indent=2, default=float))
+    return folder
+
+
+class BCPolicy:
+    """Deploys a BC bundle: ``act(obs, info)`` -> env ``Box(8)`` action (put the reflex beneath)."""
+
+    def __init__(self, bundle: str | Path) -> None:
+        folder = Path(bundle)
+        missing = [f for f in (BC_MODEL_FILE, BC_SPEC_FILE) if not (folder / f).is_file()]
+        if missing:
+            raise FileNotFoundError(ERR_BC_BUNDLE.format(path=folder, missing=missing))
+        self.spec = json.loads((folder / BC_SPEC_FILE).read_text())
+        self.config = LearningEnvConfig.from_dict(self.spec["env_config"])
+        shape = tuple(self.spec["tactile_shape"]) if self.spec["tactile_shape"] else None
+        self.net = BCNet(self.spec["vector_dim"], shape)
+        self.net.load_state_dict(torch.load(folder / BC_MODEL_FILE, weights_only=True))
+        self.net.eval()
+        self.mapping = ActionMapping(np.asarray(self.spec["action_low"]), np.asarray(self.spec["action_high"]))
+        self._features: PolicyObservation | None = None
+        self._step = 0
+
+    def reset(self, *, seed: int | None = None) -> None:
+        self._step = 0
+
+    def act(self, obs: dict, info: dict | None = None) -> np.ndarray:
+        if self._features is None:
+            from gymnasium import spaces
+
+            env_space = spaces.Dict(
+                {
+                    "arm_qpos": spaces.Box(-np.inf, np.inf, (6,), np.float32),
+                    "gripper": spaces.Box(-np.inf, np.inf, (2,), np.float32),
+                    "tactile": spaces.Box(0, 255, np.asarray(obs["tactile"]).shape, np.uint8),
+                }
+            )
+            self._features = PolicyObservation(env_space, self.config.obs_mode, self.config.horizon_steps)
+        feats = self._features(obs, info, self._step)
+        vec = torch.from_numpy(_vector(feats)[None])
+        tac = torch.from_numpy(np.asarray(feats["tactile"])[None]) if "tactile" in feats else None
+        with torch.no_grad():
+            u = self.net(vec, tac if self.net.tactile_shape else None).numpy()[0]
+        self._step += 1
+        return self.mapping(u, self._step - 1)
+
+    __call__ = act

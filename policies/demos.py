@@ -1,0 +1,262 @@
+"""Record demonstrations under the reflex into a local Minari dataset, and read them back.
+
+What is stored per step: the *policy observation* (:mod:`policies.observations`, tactile frames
+downsampled by the env's ``policy_tactile_size``), the env action the demonstrator sent (before the
+reflex rewrote the gripper part: it is the intent a learner should imitate, the reflex stays
+beneath at deployment), reward, termination and a fixed set of scalar infos (:data:`INFO_KEYS`).
+The dataset metadata carries ``tactilereflex``: the LearningEnvConfig, the reflex parameters in
+full and per-episode outcomes.
+
+Datasets live only under the folder given (``root``): Minari is pointed there through
+``MINARI_DATASETS_PATH`` for the duration of the call and never downloads.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import re
+import warnings
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from .learning_env import LearningEnvConfig, make_base_env, wrap_reflex
+from .observations import PolicyObservationWrapper
+
+INFO_KEYS = ("is_success", "deformed", "dropped", "water_poured_ml", "reflex_effort", "reflex_intervened")
+METADATA_KEY = "tactilereflex"
+
+ERR_DATASET_ID = (
+    "dataset id {id!r} must look like 'namespace/name-vN' (e.g. 'tactilereflex/pour-scripted-v0')"
+)
+ERR_DATASET_MISSING = (
+    "no Minari dataset {id!r} under {root}: record one with examples/record_demos.py --out {root}"
+)
+ERR_DATASET_EXISTS = "dataset {id!r} already exists under {root}; pass overwrite=True (--overwrite) or a new id"
+ERR_EPISODES = "n_episodes must be a positive integer; got {n!r}"
+
+
+@contextlib.contextmanager
+def minari_root(root: str | Path) -> Iterator[Path]:
+    """Point Minari at ``root`` (created if needed) for the ``with`` block, then restore."""
+    root = Path(root).resolve()
+    root.mkdir(parents=True, exist_ok=True)
+    old = os.environ.get("MINARI_DATASETS_PATH")
+    os.environ["MINARI_DATASETS_PATH"] = str(root)
+    try:
+        yield root
+    finally:
+        if old is None:
+            os.environ.pop("MINARI_DATASETS_PATH", None)
+        else:
+            os.environ["MINARI_DATASETS_PATH"] = old
+
+
+def _scalar_info(info: dict[str, Any]) -> dict[str, np.ndarray]:
+    """The fixed scalar subset of ``info`` stored per step (same keys at reset and every step)."""
+    reflex = info.get("reflex") or {}
+    sent = reflex.get("sent_cmd") or (np.nan, np.nan)
+    return {
+        "is_success": np.bool_(bool(info.get("is_success", False))),
+        "deformed": np.bool_(bool(info.get("deformed", False))),
+        "dropped": np.bool_(bool(info.get("dropped", False))),
+        "water_poured_ml": np.float32(info.get("water_poured_ml", 0.0) or 0.0),
+        "reflex_effort": np.float32(sent[1]),
+        "reflex_intervened": np.bool_(bool(reflex.get("intervened", False))),
+    }
+
+
+class _EpisodeRecorder(gym.Wrapper):
+    """Collects each episode into a ``minari.data_collector.EpisodeBuffer`` (numpy only).
+
+    Minari's DataCollector needs jax (``minari[create]``, ~600 MB) only to append to its buffers;
+    this does the same with lists and hands complete episodes to ``minari.create_dataset_from_buffers``.
+    """
+
+    def __init__(self, env: gym.Env) -> None:
+        super().__init__(env)
+        self.episodes: list[Any] = []
+        self._cur: dict[str, Any] | None = None
+
+    def _finish(self) -> None:
+        from minari.data_collector import EpisodeBuffer
+
+        c = self._cur
+        self._cur = None
+        if c is None or not c["rewards"]:
+            return
+        obs = {k: np.stack([o[k] for o in c["obs"]]) for k in c["obs"][0]}
+        infos = {k: np.stack([i[k] for i in c["infos"]]) for k in INFO_KEYS}
+        self.episodes.append(
+            EpisodeBuffer(
+                id=len(self.episodes),
+                seed=c["seed"],
+                observations=obs,
+                actions=np.stack(c["actions"]).astype(np.float32),
+                rewards=list(map(float, c["rewards"])),
+                terminations=list(map(bool, c["terminations"])),
+                truncations=list(map(bool, c["truncations"])),
+                infos=infos,
+            )
+        )
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        self._finish()  # an episode cut short by a reset is stored as it stands
+        obs, info = self.env.reset(seed=seed, options=options)
+        self._cur = {
+            "seed": seed,
+            "obs": [obs],
+            "infos": [_scalar_info(info)],
+            "actions": [],
+            "rewards": [],
+            "terminations": [],
+            "truncations": [],
+        }
+        return obs, info
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        c = self._cur
+        c["obs"].append(obs)
+        c["infos"].append(_scalar_info(info))
+        c["actions"].append(np.asarray(action, dtype=np.float32))
+        c["rewards"].append(reward)
+        c["terminations"].append(terminated)
+        c["truncations"].append(truncated)
+        if terminated or truncated:
+            self._finish()
+        return obs, reward, terminated, truncated, info
+
+
+_ID_PATTERN = re.compile(r"^[\w.-]+(/[\w.-]+)*/[\w.-]+-v\d+$")
+
+
+def _check_id(dataset_id: str) -> None:
+    if not isinstance(dataset_id, str) or not _ID_PATTERN.match(dataset_id):
+        raise ValueError(ERR_DATASET_ID.format(id=dataset_id))
+
+
+def record_demonstrations(
+    root: str | Path,
+    dataset_id: str,
+    cfg: LearningEnvConfig,
+    make_policy: Callable[[Any, np.random.Generator], Any],
+    n_episodes: int,
+    seed: int = 0,
+    max_steps: int = 10_000,
+    overwrite: bool = False,
+    description: str = "",
+    algorithm_name: str = "demonstrator",
+) -> dict[str, Any]:
+    """Run ``n_episodes`` of a demonstrator under the reflex and write a Minari dataset.
+
+    ``make_policy(env, rng)`` builds the demonstrator for one episode (``env`` is the deploy env:
+    base + reflex wrapper; ``rng`` a seeded generator for per-episode randomisation); it returns an
+    object with ``act(raw_obs, info)`` and optionally ``finished``. Returns the summary also stored in
+    the dataset metadata.
+    """
+    import minari
+
+    if not isinstance(n_episodes, int) or n_episodes < 1:
+        raise ValueError(ERR_EPISODES.format(n=n_episodes))
+    _check_id(dataset_id)
+    from tactilereflex_gym.reflex import ReflexParams
+
+    with minari_root(root) as path:
+        if (path / dataset_id).exists():
+            if not overwrite:
+                raise FileExistsError(ERR_DATASET_EXISTS.format(id=dataset_id, root=path))
+            minari.delete_dataset(dataset_id)
+        deploy = wrap_reflex(make_base_env(cfg), cfg)
+        observed = PolicyObservationWrapper(deploy, cfg.obs_mode, cfg.horizon_steps)
+        env = _EndWithDemonstrator(observed)
+        collector = _EpisodeRecorder(env)
+        rng = np.random.default_rng(seed)
+        episodes = []
+        for _ in range(n_episodes):
+            ep_seed = int(rng.integers(2**31 - 1))
+            policy = make_policy(deploy, np.random.default_rng(ep_seed))
+            env.policy = policy
+            env.max_steps = max_steps
+            _, info = collector.reset(seed=ep_seed)
+            if hasattr(policy, "reset"):
+                policy.reset(seed=ep_seed)
+            steps, terminated, truncated = 0, False, False
+            while not (terminated or truncated):
+                action = policy.act(observed.last_raw_obs, info)
+                _, _, terminated, truncated, info = collector.step(action)
+                steps += 1
+            episodes.append(
+                {
+                    "seed": ep_seed,
+                    "steps": steps,
+                    "success": bool(info.get("is_success", False)),
+                    "deformed": bool(info.get("deformed", False)),
+                    "dropped": bool(info.get("dropped", False)),
+                }
+            )
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", message=".*(code_permalink|author|eval_env|env_spec).*")
+            # Raw arrays, not JPEG: the 2-channel tactile frames are a signal, not a photo.
+            dataset = minari.create_dataset_from_buffers(
+                dataset_id=dataset_id,
+                buffer=collector.episodes,
+                observation_space=observed.observation_space,
+                action_space=deploy.action_space,
+                algorithm_name=algorithm_name,
+                description=description or f"demonstrations on {cfg.env_id} with reflex={cfg.reflex}",
+                author="tactilereflex-gym",
+                data_format="hdf5",
+                jpeg_encoding=False,
+            )
+        params = ReflexParams.resolve(cfg.params).to_dict() if (cfg.reflex or cfg.obs_mode == "lowdim") else None
+        summary = {
+            "env_config": cfg.to_dict(),
+            "reflex_params": params,
+            "episodes": episodes,
+            "success_rate": float(np.mean([e["success"] for e in episodes])),
+        }
+        dataset.storage.update_metadata({METADATA_KEY: json.dumps(summary, default=float)})
+        collector.close()
+    return summary
+
+
+class _EndWithDemonstrator(gym.Wrapper):
+    """Truncates the episode when the demonstrator says it is done (or after ``max_steps``)."""
+
+    def __init__(self, env: gym.Env) -> None:
+        super().__init__(env)
+        self.policy: Any = None
+        self.max_steps = 10_000
+        self._steps = 0
+
+    def reset(self, **kwargs):
+        self._steps = 0
+        return self.env.reset(**kwargs)
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        self._steps += 1
+        done_demo = bool(getattr(self.policy, "finished", False)) or self._steps >= self.max_steps
+        return obs, reward, terminated, truncated or done_demo, info
+
+
+def load_demonstrations(root: str | Path, dataset_id: str):
+    """Open a local Minari dataset (never downloads); raises a clear error when it is missing."""
+    import minari
+
+    with minari_root(root) as path:
+        if not (path / dataset_id).exists():
+            raise FileNotFoundError(ERR_DATASET_MISSING.format(id=dataset_id, root=path))
+        return minari.load_dataset(dataset_id, download=False)
+
+
+def dataset_summary(dataset: Any) -> dict[str, Any]:
+    """The ``tactilereflex`` metadata written by :func:`record_demonstrations`."""
+    raw = dataset.storage.metadata.get(METADATA_KEY)
+    return json.loads(raw) if isinstance(raw, str) else (raw or {})

@@ -1,0 +1,183 @@
+"""PPO / SAC on Pour-v0 with (or without) the reflex as safety layer: the engine of examples/train_pour.py.
+
+Outputs in ``out/``: ``final/`` and ``best/`` policy bundles (:mod:`policies.sb3_policy`),
+``checkpoints/``, ``tb/`` (TensorBoard), ``eval/evaluations.npz`` (EvalCallback, with successes),
+``training_episodes.csv`` (:class:`SafetyStatsCallback`) and ``summary.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import functools
+import json
+import logging
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .actions import ActionMapping
+from .learning_env import LearningEnvConfig, demo_for, make_base_env, make_learning_env
+from .safety_stats import SafetyStatsCallback
+from .sb3_policy import save_policy_bundle, write_spec
+
+logger = logging.getLogger(__name__)
+
+ERR_TIMESTEPS = "--total-timesteps must be a positive integer; got {n!r}"
+ERR_ENV_KWARGS = "--env-kwargs must be a JSON object, e.g. '{{\"cup\": \"soft\"}}'; got {text!r} ({exc})"
+
+
+def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    """The command-line options of train_pour (also used by the tests)."""
+    p.add_argument("--algo", choices=("ppo", "sac"), default="ppo")
+    p.add_argument("--total-timesteps", type=int, default=200_000)
+    p.add_argument("--reflex", choices=("on", "off"), default="on")
+    p.add_argument("--obs", choices=("tactile", "lowdim"), default="tactile")
+    p.add_argument("--action-mode", choices=("residual", "absolute"), default="residual")
+    p.add_argument("--env-id", default="TactileReflex/Pour-v0", help="gymnasium id, or 'stub' (no MuJoCo)")
+    p.add_argument("--env-kwargs", default="{}", help="JSON object of extra env kwargs (cup, volume_ml, ...)")
+    p.add_argument("--params", default="soft", help="reflex parameters: preset name or calibrated JSON path")
+    p.add_argument("--channels", default="D")
+    p.add_argument("--tactile-size", type=int, nargs=2, default=(48, 64), metavar=("H", "W"))
+    p.add_argument("--horizon-steps", type=float, default=240.0, help="steps for phase = 1")
+    p.add_argument("--n-envs", type=int, default=2)
+    p.add_argument("--vec", choices=("subproc", "dummy"), default="subproc")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--n-steps", type=int, default=256, help="PPO rollout length per env")
+    p.add_argument("--batch-size", type=int, default=64)
+    p.add_argument("--learning-rate", type=float, default=3e-4)
+    p.add_argument("--buffer-size", type=int, default=50_000, help="SAC replay size (images are big)")
+    p.add_argument("--eval-freq", type=int, default=5_000, help="total env steps between evaluations")
+    p.add_argument("--eval-episodes", type=int, default=5)
+    p.add_argument("--checkpoint-freq", type=int, default=25_000)
+    p.add_argument("--torch-threads", type=int, default=1)
+    p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--no-tensorboard", action="store_true")
+    p.add_argument("--out", default="runs/pour")
+    return p
+
+
+def config_from_args(args: argparse.Namespace) -> LearningEnvConfig:
+    try:
+        env_kwargs = json.loads(args.env_kwargs)
+        if not isinstance(env_kwargs, dict):
+            raise TypeError("not an object")
+    except (ValueError, TypeError) as exc:
+        raise ValueError(ERR_ENV_KWARGS.format(text=args.env_kwargs, exc=exc)) from exc
+    return LearningEnvConfig(
+        env_id=args.env_id,
+        reflex=args.reflex == "on",
+        params=args.params,
+        channels=args.channels,
+        obs_mode=args.obs,
+        action_mode=args.action_mode,
+        policy_tactile_size=tuple(args.tactile_size),
+        horizon_steps=args.horizon_steps,
+        env_kwargs=env_kwargs,
+    )
+
+
+def _make_model(args: argparse.Namespace, venv, tb: str | None):
+    from stable_baselines3 import PPO, SAC
+
+    common = dict(seed=args.seed, verbose=0, tensorboard_log=tb, device="cpu", learning_rate=args.learning_rate)
+    if args.algo == "ppo":
+        return PPO(
+            "MultiInputPolicy",
+            venv,
+            n_steps=args.n_steps,
+            batch_size=args.batch_size,
+            n_epochs=5,
+            **common,
+        )
+    return SAC(
+        "MultiInputPolicy",
+        venv,
+        buffer_size=args.buffer_size,
+        batch_size=args.batch_size,
+        learning_starts=min(1000, max(args.total_timesteps // 10, 1)),
+        **common,
+    )
+
+
+def train(args: argparse.Namespace) -> dict[str, Any]:
+    """Train, evaluate and save; returns the summary also written to ``out/summary.json``."""
+    import torch
+    from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback, EvalCallback
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+
+    if not isinstance(args.total_timesteps, int) or args.total_timesteps <= 0:
+        raise ValueError(ERR_TIMESTEPS.format(n=args.total_timesteps))
+    torch.set_num_threads(max(1, args.torch_threads))
+    cfg = config_from_args(args)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    demo = demo_for(cfg)
+    probe = make_base_env(cfg)
+    mapping = ActionMapping.for_space(probe.action_space, mode=cfg.action_mode, demo=demo, control_hz=cfg.control_hz)
+    probe.close()
+
+    env_fn = functools.partial(make_learning_env, cfg, demo)
+    vec_cls = SubprocVecEnv if (args.vec == "subproc" and args.n_envs > 1) else DummyVecEnv
+    monitor_kwargs = {"info_keywords": ("is_success",)}
+    venv = make_vec_env(env_fn, n_envs=args.n_envs, seed=args.seed, vec_env_cls=vec_cls, monitor_kwargs=monitor_kwargs)
+    eval_env = make_vec_env(env_fn, n_envs=1, seed=args.seed + 10_000, vec_env_cls=DummyVecEnv)
+
+    tb = None if args.no_tensorboard else str(out / "tb")
+    model = _make_model(args, venv, tb)
+    stats = SafetyStatsCallback(out)
+    per_env = max(args.n_envs, 1)
+    best_dir = out / "best"
+    callbacks = [
+        stats,
+        EvalCallback(
+            eval_env,
+            n_eval_episodes=args.eval_episodes,
+            eval_freq=max(args.eval_freq // per_env, 1),
+            log_path=str(out / "eval"),
+            best_model_save_path=str(best_dir),
+            deterministic=True,
+            verbose=0,
+        ),
+        CheckpointCallback(max(args.checkpoint_freq // per_env, 1), str(out / "checkpoints"), name_prefix=args.algo),
+    ]
+    t0 = time.perf_counter()
+    model.learn(
+        total_timesteps=args.total_timesteps,
+        callback=CallbackList(callbacks),
+        progress_bar=not args.no_progress,
+        tb_log_name=f"{args.algo}_reflex_{args.reflex}",
+    )
+    wall = time.perf_counter() - t0
+    save_policy_bundle(out / "final", model, cfg, mapping)
+    if best_dir.is_dir():
+        # EvalCallback wrote best_model.zip: make the folder a bundle (SB3Policy("out/best/best_model.zip")).
+        write_spec(best_dir, type(model).__name__, cfg, mapping)
+    (out / "checkpoints").mkdir(exist_ok=True)
+    write_spec(out / "checkpoints", type(model).__name__, cfg, mapping)
+    summary = {
+        "config": cfg.to_dict(),
+        "algo": args.algo,
+        "seed": args.seed,
+        "total_timesteps": int(model.num_timesteps),
+        "wall_s": wall,
+        "steps_per_s": model.num_timesteps / wall if wall > 0 else float("nan"),
+        "training": stats.summary(),
+        "eval": _eval_summary(out / "eval" / "evaluations.npz"),
+    }
+    (out / "summary.json").write_text(json.dumps(summary, indent=2, default=float))
+    venv.close()
+    eval_env.close()
+    return summary
+
+
+def _eval_summary(path: Path) -> dict[str, Any]:
+    if not path.is_file():
+        return {}
+    z = np.load(path)
+    res = {"timesteps": z["timesteps"].tolist(), "mean_reward": z["results"].mean(axis=1).tolist()}
+    if "successes" in z.files and z["successes"].size:
+        res["success_rate"] = z["successes"].mean(axis=1).tolist()
+    return res

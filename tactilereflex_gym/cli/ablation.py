@@ -1,0 +1,52 @@
+"""`tactilereflex ablation`: the paper's Phase 2 channel ablation (configs A-D) in simulation."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from tactilereflex_gym.experiments.common import CUPS, default_workers
+
+
+def add_parser(subparsers) -> argparse.ArgumentParser:
+    p = subparsers.add_parser(
+        "ablation",
+        help="Phase 2: configs A-D on GraspPerturb-v0 (table, figure, video)",
+        description=__doc__,
+    )
+    p.add_argument("--cup", choices=CUPS, default="soft")
+    p.add_argument("--trials", type=int, default=5, help="trials per config (paper: 5)")
+    p.add_argument("--out", default="results/ablation", help="results folder")
+    p.add_argument("--params", default=None, help="calibrated params.json (default: shipped calibration)")
+    p.add_argument("--configs", nargs="+", default=["A", "B", "C", "D"], choices=["A", "B", "C", "D"])
+    p.add_argument("--workers", type=int, default=default_workers(), help="parallel trial processes")
+    p.add_argument("--seed", type=int, default=0, help="base seed (trial i gets the same seed in every config)")
+    p.add_argument("--no-video", action="store_true", help="skip the per-config video")
+    p.add_argument("--no-progress", action="store_true")
+    p.set_defaults(func=run)
+    return p
+
+
+def run(args: argparse.Namespace) -> int:
+    from tactilereflex_gym.experiments.phase2_ablation import run_ablation
+
+    try:
+        res = run_ablation(
+            cup=args.cup,
+            trials=args.trials,
+            out=args.out,
+            workers=args.workers,
+            params_path=args.params,
+            seed=args.seed,
+            configs=args.configs,
+            video=not args.no_video,
+            progress=not args.no_progress,
+        )
+    except (FileNotFoundError, ValueError) as exc:
+        print(f"tactilereflex ablation: error: {exc}", file=sys.stderr)
+        return 2
+    print(res.table)
+    print(f"wall time: {res.wall_s:.1f} s ({args.workers} worker(s))")
+    for name, path in res.files.items():
+        print(f"{name:>10}: {path}")
+    return 0

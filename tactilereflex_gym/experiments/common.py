@@ -1,0 +1,190 @@
+"""Shared machinery of the Phase 2 / Phase 3 runners: calibrated parameters, seeded trial specs,
+and a (optionally process-parallel) trial pool with a progress bar.
+
+Seeds follow a paired design: trial ``i`` gets the same seed under every condition, so configs
+A-D (or frozen vs reflex) meet the same randomised perturbations and cup placements.
+"""
+
+from __future__ import annotations
+
+import logging
+import multiprocessing as mp
+import os
+import time
+from collections.abc import Callable, Iterable, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import asdict, dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from tactilereflex_gym.reflex.params import ReflexParams
+
+logger = logging.getLogger(__name__)
+
+CUPS = ("soft", "hard")
+SHIPPED_PARAMS = "calibrated_{cup}.json"
+
+ERR_NO_CALIBRATION = (
+    "no calibrated reflex parameters for the {cup!r} cup: {path} does not exist. Thresholds must come "
+    "from the Phase 1 calibration, never typed in: run `tactilereflex calibrate --cup {cup} --out DIR` "
+    "and pass `--params DIR/params.json`."
+)
+ERR_UNKNOWN_CUP = "unknown cup {cup!r}: choose one of {choices}"
+ERR_TRIALS = "--trials must be a positive integer, got {trials!r}"
+ERR_WORKERS = "--workers must be a positive integer, got {workers!r}"
+ERR_TRIAL_FAILED = "trial {label} failed: {exc!r} (rerun it alone with --workers 1 to see the traceback)"
+
+
+def shipped_params_path(cup: str) -> Path:
+    """Path of the calibrated parameter file shipped in the package for ``cup``."""
+    if cup not in CUPS:
+        raise ValueError(ERR_UNKNOWN_CUP.format(cup=cup, choices=CUPS))
+    return Path(str(resources.files("tactilereflex_gym") / "data" / SHIPPED_PARAMS.format(cup=cup)))
+
+
+def resolve_calibrated_params(cup: str, params_path: str | Path | None = None) -> tuple[ReflexParams, Path]:
+    """Load the calibrated thresholds: ``params_path`` when given, else the shipped file for ``cup``.
+
+    There is deliberately no fallback to the paper's Table V preset: those numbers belong to the
+    real MC-Tac sensor, not the simulated one.
+    """
+    if cup not in CUPS:
+        raise ValueError(ERR_UNKNOWN_CUP.format(cup=cup, choices=CUPS))
+    path = Path(params_path) if params_path is not None else shipped_params_path(cup)
+    if not path.is_file():
+        raise FileNotFoundError(ERR_NO_CALIBRATION.format(cup=cup, path=path))
+    return ReflexParams.load(path), path
+
+
+def trial_seeds(base_seed: int, n: int) -> list[int]:
+    """``n`` independent 32-bit seeds derived from ``base_seed`` (stable across versions of numpy)."""
+    if n < 1:
+        raise ValueError(ERR_TRIALS.format(trials=n))
+    children = np.random.SeedSequence(int(base_seed)).spawn(n)
+    return [int(c.generate_state(1)[0]) for c in children]
+
+
+@dataclass
+class TrialSpec:
+    """Everything a worker process needs to run one trial (picklable, no live objects)."""
+
+    experiment: str
+    condition: str
+    cup: str
+    trial: int
+    seed: int
+    params_path: str
+    volume_ml: float | None = None
+    video_path: str | None = None
+    options: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def label(self) -> str:
+        vol = f"/{self.volume_ml:g}ml" if self.volume_ml is not None else ""
+        return f"{self.experiment}/{self.cup}{vol}/{self.condition}/trial{self.trial}"
+
+
+@dataclass
+class TrialResult:
+    """Outcome of one trial: flat scalar metrics (one CSV row) and the per-step time series."""
+
+    spec: TrialSpec
+    metrics: dict[str, Any]
+    series: dict[str, np.ndarray]
+    wall_s: float
+    error: str | None = None
+    timeline: list[tuple[float, float, str]] = field(default_factory=list)
+    """The env's event timeline (t_start, t_end, event) where it has one, for the figures."""
+
+    def row(self) -> dict[str, Any]:
+        """The CSV row: identifying columns first, then metrics."""
+        s = self.spec
+        head = {
+            "experiment": s.experiment,
+            "condition": s.condition,
+            "cup": s.cup,
+            "volume_ml": "" if s.volume_ml is None else s.volume_ml,
+            "trial": s.trial,
+            "seed": s.seed,
+        }
+        return {**head, **self.metrics, "wall_s": round(self.wall_s, 3), "error": self.error or ""}
+
+
+TrialFn = Callable[[TrialSpec], TrialResult]
+
+
+def _timed(fn: TrialFn, spec: TrialSpec) -> TrialResult:
+    t0 = time.perf_counter()
+    result = fn(spec)
+    result.wall_s = time.perf_counter() - t0
+    return result
+
+
+def run_trials(
+    specs: Sequence[TrialSpec],
+    fn: TrialFn,
+    workers: int = 1,
+    desc: str = "trials",
+    progress: bool = True,
+) -> list[TrialResult]:
+    """Run ``fn`` on every spec, in ``workers`` processes (spawned: MuJoCo/EGL are not fork-safe).
+
+    Results come back in spec order. A trial that raises aborts the run with its label named;
+    a crashed simulation must never be silently counted as a success or a failure.
+    """
+    from tqdm.auto import tqdm
+
+    if not isinstance(workers, int) or isinstance(workers, bool) or workers < 1:
+        raise ValueError(ERR_WORKERS.format(workers=workers))
+    results: list[TrialResult | None] = [None] * len(specs)
+    bar = tqdm(total=len(specs), desc=desc, unit="trial", disable=not progress, dynamic_ncols=True)
+    try:
+        if workers == 1 or len(specs) <= 1:
+            for i, spec in enumerate(specs):
+                results[i] = _run_one(fn, spec)
+                bar.update(1)
+        else:
+            ctx = mp.get_context("spawn")
+            with ProcessPoolExecutor(max_workers=min(workers, len(specs)), mp_context=ctx) as pool:
+                futures = {pool.submit(_timed, fn, spec): i for i, spec in enumerate(specs)}
+                for fut in as_completed(futures):
+                    i = futures[fut]
+                    try:
+                        results[i] = fut.result()
+                    except Exception as exc:
+                        for other in futures:
+                            other.cancel()
+                        raise RuntimeError(ERR_TRIAL_FAILED.format(label=specs[i].label, exc=exc)) from exc
+                    bar.update(1)
+    finally:
+        bar.close()
+    return [r for r in results if r is not None]
+
+
+def _run_one(fn: TrialFn, spec: TrialSpec) -> TrialResult:
+    try:
+        return _timed(fn, spec)
+    except Exception as exc:
+        raise RuntimeError(ERR_TRIAL_FAILED.format(label=spec.label, exc=exc)) from exc
+
+
+def default_workers() -> int:
+    """One worker per available CPU, at most 4 (each trial is single-threaded)."""
+    try:
+        n = len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - non-Linux
+        n = os.cpu_count() or 1
+    return max(1, min(4, n))
+
+
+def ensure_out_dir(out: str | Path) -> Path:
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    return out
+
+
+def spec_dicts(specs: Iterable[TrialSpec]) -> list[dict[str, Any]]:
+    return [asdict(s) for s in specs]

@@ -1,0 +1,206 @@
+"""Phase 2 of the paper: ablation of the reflex channels (``tab:ablation``, ``fig:ablation_ts``).
+
+Configs A (slip), B (slip + protect), C (slip + release), D (full) each run ``trials`` seeded
+episodes of ``TactileReflex/GraspPerturb-v0`` (grasp, liftoff, pull down, press-release, push
+sideways). Trial ``i`` uses the same seed under every config (paired perturbations).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from tactilereflex_gym.experiments import common, plots, report
+from tactilereflex_gym.experiments.common import TrialResult, TrialSpec
+from tactilereflex_gym.experiments.trial import (
+    count_or_sum,
+    env_timeline,
+    ever,
+    holding_mask,
+    make_env,
+    nanmax,
+    run_episode,
+    wrap_env,
+)
+from tactilereflex_gym.experiments.video import VideoRecorder
+from tactilereflex_gym.reflex.params import ReflexParams
+
+logger = logging.getLogger(__name__)
+
+ENV_ID = "TactileReflex/GraspPerturb-v0"
+CONFIGS = ("A", "B", "C", "D")
+DEFAULT_MAX_STEPS = 2000
+"""Safety cap only: the env ends the episode at the end of its own perturbation timeline."""
+
+ERR_CONFIG = "unknown ablation config(s) {bad}: choose from {choices}"
+
+
+def ablation_metrics(series: Mapping[str, np.ndarray], last_info: Mapping[str, Any]) -> dict[str, Any]:
+    """Per-trial metrics of the paper's Phase 2 (pure function of the recorded series).
+
+    ``effort_range`` and ``fn_peak`` are taken over the HOLDING frames, where the reflex acts;
+    ``fn_peak`` is the peak of the EMA max F_n (the signal force-protect watches), ``fn_raw_peak``
+    the peak of the raw per-sensor values.
+    """
+    hold = holding_mask(series)
+    effort = series["effort"][hold]
+    dropped = ever(series["dropped"]) or bool(last_info.get("dropped", False))
+    deformed = ever(series["deformed"]) or bool(last_info.get("deformed", False))
+    unstable = ever(series["physics_unstable"])
+    fn_raw = np.fmax(series["fn_raw_l"], series["fn_raw_r"])[hold]
+    return {
+        "success": bool(not dropped and not deformed and not unstable and hold.any()),
+        "dropped": dropped,
+        "deformed": deformed,
+        "physics_unstable": unstable,
+        "reached_holding": bool(hold.any()),
+        "n_slip": count_or_sum(series, "n_slip", "fired_slip"),
+        "n_release": count_or_sum(series, "n_release", "fired_release"),
+        "n_protect": count_or_sum(series, "n_protect", "fired_protect"),
+        "fn_peak": nanmax(series["fn_ema_max"][hold]),
+        "fn_raw_peak": nanmax(fn_raw),
+        "effort_range": float(np.nanmax(effort) - np.nanmin(effort)) if effort.size else float("nan"),
+        "effort_max": nanmax(effort),
+        "effort_final": float(effort[-1]) if effort.size else float("nan"),
+        "permanent_set_mm": nanmax(series["permanent_set_mm"]),
+        "pad_fn_peak_N": nanmax(np.fmax(series["pad_fn_l"], series["pad_fn_r"])),
+        "duration_s": float(series["t"][-1]) if len(series["t"]) else float("nan"),
+        "steps": int(len(series["t"])),
+    }
+
+
+def _hold_policy(params: ReflexParams):
+    """The arm stays where the episode put it; the gripper intent is "grasp at e_init"."""
+    state: dict[str, np.ndarray] = {}
+
+    def policy(obs, info):
+        if "q" not in state:
+            state["q"] = np.asarray(obs["arm_qpos"], dtype=np.float32).copy()
+        return np.concatenate([state["q"], np.array([0.0, params.e_init], np.float32)])
+
+    return policy
+
+
+def run_ablation_trial(spec: TrialSpec) -> TrialResult:
+    """One seeded GraspPerturb episode under config ``spec.condition`` (worker entry point)."""
+    params = ReflexParams.load(spec.params_path)
+    env_kwargs = dict(spec.options.get("env_kwargs", {}))
+    if spec.video_path:
+        env_kwargs.setdefault("render_mode", "rgb_array")
+    env = wrap_env(make_env(spec.options.get("env_id", ENV_ID), cup=spec.cup, **env_kwargs), spec.condition, params)
+    video = None
+    if spec.video_path:
+        video = VideoRecorder(spec.video_path, fps=env.unwrapped.control_hz if hasattr(env.unwrapped, "control_hz")
+                              else 12.0, stride=int(spec.options.get("video_stride", 1)),
+                              fmt=spec.options.get("video_format", "auto"))
+    t0 = time.perf_counter()
+    try:
+        series, last = run_episode(
+            env,
+            _hold_policy(params),
+            seed=spec.seed,
+            max_steps=int(spec.options.get("max_steps", DEFAULT_MAX_STEPS)),
+            video=video,
+            caption=lambda r: f"config {spec.condition}  t={r['t']:.1f}s  effort={r['effort']:.0f}  "
+            f"set={r['permanent_set_mm']:.2f}mm",
+        )
+        timeline = env_timeline(env)
+    finally:
+        env.close()
+    metrics = ablation_metrics(series, last)
+    if video is not None:
+        path = video.close()
+        metrics["video"] = str(path) if path else ""
+    return TrialResult(spec=spec, metrics=metrics, series=series, wall_s=time.perf_counter() - t0,
+                       timeline=timeline)
+
+
+@dataclass
+class AblationResult:
+    out: Path
+    results: list[TrialResult]
+    table: str
+    files: dict[str, Path] = field(default_factory=dict)
+    wall_s: float = 0.0
+
+
+def run_ablation(
+    cup: str = "soft",
+    trials: int = 5,
+    out: str | Path = "results/ablation",
+    workers: int = 1,
+    params_path: str | Path | None = None,
+    seed: int = 0,
+    configs: Sequence[str] = CONFIGS,
+    video: bool = True,
+    progress: bool = True,
+    env_id: str = ENV_ID,
+    env_kwargs: Mapping[str, Any] | None = None,
+    max_steps: int = DEFAULT_MAX_STEPS,
+) -> AblationResult:
+    """Run the ablation and write ``trials.csv``, ``table.md``, ``ablation_timeseries.png``,
+    ``series.npz`` and one video per config (trial 0) into ``out``."""
+    bad = [c for c in configs if c not in CONFIGS]
+    if bad:
+        raise ValueError(ERR_CONFIG.format(bad=bad, choices=CONFIGS))
+    if not isinstance(trials, int) or trials < 1:
+        raise ValueError(common.ERR_TRIALS.format(trials=trials))
+    params, ppath = common.resolve_calibrated_params(cup, params_path)
+    outp = common.ensure_out_dir(out)
+    seeds = common.trial_seeds(seed, trials)
+    opts = {"env_id": env_id, "env_kwargs": dict(env_kwargs or {}), "max_steps": max_steps}
+    specs = [
+        TrialSpec(
+            experiment="ablation",
+            condition=cfg,
+            cup=cup,
+            trial=i,
+            seed=s,
+            params_path=str(ppath),
+            video_path=str(outp / f"video_config{cfg}") if (video and i == 0) else None,
+            options=opts,
+        )
+        for cfg in configs
+        for i, s in enumerate(seeds)
+    ]
+    t0 = time.perf_counter()
+    results = common.run_trials(specs, run_ablation_trial, workers=workers, desc=f"ablation {cup}", progress=progress)
+    wall = time.perf_counter() - t0
+    rows = [r.row() for r in results]
+    table = report.ablation_table(rows)
+    files = {
+        "csv": report.write_csv(rows, outp / "trials.csv"),
+        "table": report.write_markdown(
+            _table_header(cup, trials, ppath, wall, workers) + table, outp / "table.md", title="Phase 2 ablation"
+        ),
+        "figure": plots.ablation_figure(
+            {r.spec.condition: r.series for r in results if r.spec.trial == 0},
+            params,
+            outp / "ablation_timeseries.png",
+            timeline=next((r.timeline for r in results if r.spec.trial == 0), []),
+            title=f"Ablation time series ({cup} cup, trial 0, seed {seeds[0]})",
+        ),
+        "series": report.save_series(results, outp / "series.npz"),
+    }
+    for r in results:
+        if r.metrics.get("video"):
+            files[f"video_{r.spec.condition}"] = Path(r.metrics["video"])
+    (outp / "run.json").write_text(
+        json.dumps({"cup": cup, "trials": trials, "seed": seed, "workers": workers, "params": str(ppath),
+                    "wall_s": wall, "configs": list(configs)}, indent=2)
+    )
+    return AblationResult(out=outp, results=results, table=table, files=files, wall_s=wall)
+
+
+def _table_header(cup: str, trials: int, ppath: Path, wall: float, workers: int) -> str:
+    return (
+        f"Cup: {cup}; N = {trials} per config; thresholds from `{ppath}`; "
+        f"wall time {wall:.0f} s with {workers} worker(s).\n\n"
+    )

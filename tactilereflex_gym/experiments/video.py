@@ -1,0 +1,120 @@
+"""Side-by-side video of the scene camera and both tactile images, written as mp4 or gif.
+
+GIF goes through Pillow and always works offline; mp4 needs the optional ``imageio-ffmpeg``
+package and is used only when it is importable (``fmt="auto"``).
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import warnings
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+ERR_FORMAT = "video format must be 'auto', 'gif' or 'mp4', got {fmt!r}"
+ERR_NO_FFMPEG = "mp4 output needs imageio-ffmpeg (`pip install imageio-ffmpeg`); use fmt='gif' instead"
+ERR_FRAME = "{name} frame must be a uint8 array of shape (H, W) or (H, W, 3), got {shape} {dtype}"
+ERR_NO_FRAMES = "no frames to write to {path}"
+WARN_NO_SCENE = "scene camera frame missing (no EGL/OSMesa?): the video shows the tactile images only"
+
+VIDEO_FORMATS = ("auto", "gif", "mp4")
+
+
+def has_mp4() -> bool:
+    """Whether imageio can write mp4 here (needs the ffmpeg binary shipped by imageio-ffmpeg)."""
+    return importlib.util.find_spec("imageio_ffmpeg") is not None
+
+
+def _to_rgb(img: np.ndarray, name: str) -> np.ndarray:
+    img = np.asarray(img)
+    if img.dtype != np.uint8 or img.ndim not in (2, 3) or (img.ndim == 3 and img.shape[2] not in (3, 4)):
+        raise ValueError(ERR_FRAME.format(name=name, shape=img.shape, dtype=img.dtype))
+    if img.ndim == 2:
+        return cv2.cvtColor(img, cv2.COLOR_GRAY2RGB)
+    return np.ascontiguousarray(img[..., :3])
+
+
+def _fit_height(img: np.ndarray, height: int) -> np.ndarray:
+    h, w = img.shape[:2]
+    if h == height:
+        return img
+    width = max(2, int(round(w * height / h)))
+    return cv2.resize(img, (width, height), interpolation=cv2.INTER_AREA)
+
+
+def compose_frame(
+    scene: np.ndarray | None,
+    left: np.ndarray,
+    right: np.ndarray,
+    caption: str = "",
+    height: int = 240,
+) -> np.ndarray:
+    """One RGB frame: ``[scene | left tactile | right tactile]`` at a common height, caption on top."""
+    panels = []
+    if scene is not None:
+        panels.append(_fit_height(_to_rgb(scene, "scene"), height))
+    for name, img in (("left tactile", left), ("right tactile", right)):
+        panel = _fit_height(_to_rgb(img, name), height)
+        cv2.putText(panel, name.split()[0], (6, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (255, 255, 0), 1, cv2.LINE_AA)
+        panels.append(panel)
+    frame = np.concatenate(panels, axis=1)
+    if caption:
+        bar = np.zeros((22, frame.shape[1], 3), np.uint8)
+        cv2.putText(bar, caption, (6, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (255, 255, 255), 1, cv2.LINE_AA)
+        frame = np.concatenate([bar, frame], axis=0)
+    # even dimensions keep yuv420 encoders (mp4) happy
+    return frame[: frame.shape[0] // 2 * 2, : frame.shape[1] // 2 * 2]
+
+
+def write_video(frames: list[np.ndarray], path: str | Path, fps: float = 12.0, fmt: str = "auto") -> Path:
+    """Write RGB ``frames``; the suffix of ``path`` is replaced by the chosen format's."""
+    import imageio.v3 as iio
+
+    if fmt not in VIDEO_FORMATS:
+        raise ValueError(ERR_FORMAT.format(fmt=fmt))
+    path = Path(path)
+    if not frames:
+        raise ValueError(ERR_NO_FRAMES.format(path=path))
+    if fmt == "auto":
+        fmt = "mp4" if has_mp4() else "gif"
+    if fmt == "mp4" and not has_mp4():
+        raise RuntimeError(ERR_NO_FFMPEG)
+    path = path.with_suffix("." + fmt)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    stack = np.stack(frames)
+    if fmt == "gif":
+        iio.imwrite(path, stack, extension=".gif", duration=1000.0 / fps, loop=0)
+    else:
+        iio.imwrite(path, stack, extension=".mp4", fps=fps, codec="libx264")
+    return path
+
+
+class VideoRecorder:
+    """Collects composed frames of one trial, every ``stride``-th step, and writes them at the end."""
+
+    def __init__(self, path: str | Path, fps: float = 12.0, stride: int = 1, height: int = 240, fmt: str = "auto"):
+        if fmt not in VIDEO_FORMATS:
+            raise ValueError(ERR_FORMAT.format(fmt=fmt))
+        self.path = Path(path)
+        self.fps = fps / max(1, stride)
+        self.stride = max(1, int(stride))
+        self.height = height
+        self.fmt = fmt
+        self.frames: list[np.ndarray] = []
+        self._n = 0
+        self._warned = False
+
+    def add(self, scene: np.ndarray | None, left: np.ndarray, right: np.ndarray, caption: str = "") -> None:
+        if self._n % self.stride == 0:
+            if scene is None and not self._warned:
+                warnings.warn(WARN_NO_SCENE, RuntimeWarning, stacklevel=2)
+                self._warned = True
+            self.frames.append(compose_frame(scene, left, right, caption, self.height))
+        self._n += 1
+
+    def close(self) -> Path | None:
+        if not self.frames:
+            return None
+        return write_video(self.frames, self.path, fps=self.fps, fmt=self.fmt)

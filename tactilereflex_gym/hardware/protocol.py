@@ -1,0 +1,105 @@
+"""Piper CAN frame ids and byte layouts (big-endian), shared by the simulated node and the link.
+
+The real arm and ``piper_sdk`` (protocol V2) use these layouts; the simulated node encodes and
+decodes them with :mod:`struct` so that it does not depend on the SDK's parser.
+"""
+
+from __future__ import annotations
+
+import struct
+
+# --- commands (host -> arm) ---
+ID_MOTION_CTRL_1 = 0x150  # u8 emergency_stop (1 stop, 2 resume), u8 track, u8 teach
+ID_MOTION_CTRL_2 = 0x151  # u8 ctrl_mode, u8 move_mode, u8 speed %, u8 mit, u8 residence, u8 install
+ID_JOINT_CTRL = (0x155, 0x156, 0x157)  # int32 pairs, 0.001 deg
+ID_GRIPPER_CTRL = 0x159  # int32 stroke 0.001 mm, u16 effort 0.001 N*m, u8 code, u8 set_zero
+ID_MOTOR_ENABLE = 0x471  # u8 motor (7 = all), u8 flag (1 disable, 2 enable)
+
+# --- feedback (arm -> host) ---
+ID_ARM_STATUS = 0x2A1  # u8 ctrl_mode, u8 arm_status, u8 mode_feed, u8 teach, u8 motion, u8 traj, u16 err
+ID_JOINT_FEEDBACK = (0x2A5, 0x2A6, 0x2A7)  # int32 pairs, 0.001 deg
+ID_GRIPPER_FEEDBACK = 0x2A8  # int32 stroke 0.001 mm, int16 effort 0.001 N*m, u8 status bits
+ID_DRIVER_HIGH = tuple(range(0x251, 0x257))
+ID_DRIVER_LOW = tuple(range(0x261, 0x267))  # u16 volt 0.1 V, i16 foc temp, i8 motor temp, u8 status, u16 current
+
+FEEDBACK_IDS = (ID_ARM_STATUS, *ID_JOINT_FEEDBACK, ID_GRIPPER_FEEDBACK, *ID_DRIVER_LOW)
+LIVENESS_IDS = (*ID_JOINT_FEEDBACK, ID_GRIPPER_FEEDBACK)
+"""Feedback ids whose age decides whether the link is alive (joint and gripper state)."""
+
+GRIPPER_CODE_DISABLE = 0x00
+GRIPPER_CODE_ENABLE = 0x01
+GRIPPER_CODE_DISABLE_CLEAR = 0x02
+GRIPPER_CODE_ENABLE_CLEAR = 0x03
+
+# gripper status bits (0x2A8 byte 6) and driver status bits (0x261-0x266 byte 5)
+BIT_VOLTAGE_LOW = 0
+BIT_MOTOR_OVERTEMP = 1
+BIT_DRIVER_OVERCURRENT = 2
+BIT_DRIVER_OVERTEMP = 3
+BIT_SENSOR_OR_COLLISION = 4
+BIT_DRIVER_ERROR = 5
+BIT_ENABLED = 6
+BIT_HOMED_OR_STALL = 7
+GRIPPER_FAULT_BITS = {
+    BIT_VOLTAGE_LOW: "voltage_low",
+    BIT_MOTOR_OVERTEMP: "motor_overtemperature",
+    BIT_DRIVER_OVERCURRENT: "driver_overcurrent",
+    BIT_DRIVER_OVERTEMP: "driver_overtemperature",
+    BIT_SENSOR_OR_COLLISION: "sensor_fault",
+    BIT_DRIVER_ERROR: "driver_error",
+}
+DRIVER_FAULT_BITS = {
+    BIT_VOLTAGE_LOW: "voltage_low",
+    BIT_MOTOR_OVERTEMP: "motor_overtemperature",
+    BIT_DRIVER_OVERCURRENT: "driver_overcurrent",
+    BIT_DRIVER_OVERTEMP: "driver_overtemperature",
+    BIT_SENSOR_OR_COLLISION: "collision_protection",
+    BIT_DRIVER_ERROR: "driver_error",
+}
+
+_PAIR = struct.Struct(">ii")
+_GRIPPER_CTRL = struct.Struct(">iHBB")
+_GRIPPER_FB = struct.Struct(">ihBx")
+_STATUS = struct.Struct(">BBBBBBH")
+_DRIVER_LOW = struct.Struct(">HhbBH")
+
+
+def pack_pair(a: int, b: int) -> bytes:
+    return _PAIR.pack(int(a), int(b))
+
+
+def unpack_pair(data: bytes) -> tuple[int, int]:
+    return _PAIR.unpack(bytes(data[:8]))
+
+
+def pack_gripper_ctrl(stroke: int, effort: int, code: int, set_zero: int = 0) -> bytes:
+    return _GRIPPER_CTRL.pack(int(stroke), int(effort), int(code), int(set_zero))
+
+
+def unpack_gripper_ctrl(data: bytes) -> tuple[int, int, int, int]:
+    return _GRIPPER_CTRL.unpack(bytes(data[:8]))
+
+
+def pack_gripper_feedback(stroke: int, effort: int, status: int) -> bytes:
+    return _GRIPPER_FB.pack(int(stroke), int(effort), int(status) & 0xFF)
+
+
+def unpack_gripper_feedback(data: bytes) -> tuple[int, int, int]:
+    return _GRIPPER_FB.unpack(bytes(data[:8]))
+
+
+def pack_status(ctrl_mode: int, arm_status: int, mode_feed: int, motion_status: int, err: int) -> bytes:
+    return _STATUS.pack(ctrl_mode, arm_status, mode_feed, 0, motion_status, 0, err & 0xFFFF)
+
+
+def pack_driver_low(status: int, volt_dv: int = 240, foc_temp: int = 30, motor_temp: int = 30) -> bytes:
+    return _DRIVER_LOW.pack(volt_dv, foc_temp, motor_temp, int(status) & 0xFF, 100)
+
+
+def unpack_driver_low(data: bytes) -> tuple[int, int, int, int, int]:
+    return _DRIVER_LOW.unpack(bytes(data[:8]))
+
+
+def fault_names(status: int, table: dict[int, str]) -> list[str]:
+    """Names of the fault bits set in ``status``."""
+    return [name for bit, name in table.items() if status & (1 << bit)]

@@ -1,0 +1,87 @@
+"""Demonstrations to a local Minari dataset and back, a tiny behaviour-cloning run, BCPolicy."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from policies import TrajectoryPolicy
+from policies.bc import BCPolicy, dataset_arrays, save_bc_bundle, train_bc
+from policies.demos import (
+    ERR_DATASET_EXISTS,
+    ERR_DATASET_ID,
+    dataset_summary,
+    load_demonstrations,
+    record_demonstrations,
+)
+from policies.evaluation import evaluate_policy
+from policies.learning_env import LearningEnvConfig, make_deploy_env
+from policies.observations import PolicyObservationWrapper
+from tactilereflex_gym.reflex import ReflexParams
+
+DATASET = "tactilereflex/stub-replay-v0"
+CFG = LearningEnvConfig(env_id="stub", reflex=True, action_mode="absolute", policy_tactile_size=(48, 64))
+
+
+def _replay(env, rng):
+    return TrajectoryPolicy(env.unwrapped.demo_trajectory(), control_hz=12.0)
+
+
+@pytest.fixture(scope="module")
+def recorded(tmp_path_factory):
+    root = tmp_path_factory.mktemp("minari")
+    summary = record_demonstrations(root, DATASET, CFG, _replay, n_episodes=3, seed=7)
+    return root, summary
+
+
+def test_dataset_round_trip_matches_a_fresh_replay(recorded):
+    root, summary = recorded
+    ds = load_demonstrations(root, DATASET)
+    assert ds.total_episodes == 3
+    meta = dataset_summary(ds)
+    assert meta["env_config"]["env_id"] == "stub"
+    assert meta["reflex_params"] == ReflexParams.resolve("soft").to_dict()
+    ep = next(iter(ds.iterate_episodes([0])))
+    assert ep.observations["tactile"].dtype == np.uint8 and ep.observations["tactile"].shape[1:] == (2, 48, 64)
+    # replay the same seed by hand: the stored (lossless) observations and actions must match
+    env = PolicyObservationWrapper(make_deploy_env(CFG), CFG.obs_mode, CFG.horizon_steps)
+    obs, _ = env.reset(seed=summary["episodes"][0]["seed"])
+    pol = _replay(env, None)
+    np.testing.assert_array_equal(obs["tactile"], ep.observations["tactile"][0])
+    for k in range(len(ep.actions)):
+        a = pol.act(env.last_raw_obs)
+        np.testing.assert_allclose(a, ep.actions[k], rtol=1e-6)
+        obs, *_ = env.step(a)
+        np.testing.assert_array_equal(obs["tactile"], ep.observations["tactile"][k + 1])
+    assert bool(ep.infos["is_success"][-1]) == summary["episodes"][0]["success"]
+
+
+def test_dataset_guards(recorded, tmp_path):
+    root, _ = recorded
+    with pytest.raises(FileExistsError, match="already exists"):
+        record_demonstrations(root, DATASET, CFG, _replay, n_episodes=1)
+    with pytest.raises(ValueError, match="namespace/name-vN"):
+        record_demonstrations(root, "no version", CFG, _replay, n_episodes=1)
+    with pytest.raises(FileNotFoundError, match="record_demos.py"):
+        load_demonstrations(tmp_path, DATASET)
+    assert "{id" in ERR_DATASET_EXISTS and "{id" in ERR_DATASET_ID
+
+
+def test_tiny_bc_epochs_reduce_the_loss_and_deploy(recorded, tmp_path):
+    root, _ = recorded
+    ds = load_demonstrations(root, DATASET)
+    vec, tac, act = dataset_arrays(ds)
+    assert len(vec) == len(act) == ds.total_steps and tac.shape[1:] == (2, 48, 64)
+    net, losses = train_bc(ds, epochs=4, batch_size=32, seed=0)
+    assert losses[-1] < losses[0]
+    bundle = save_bc_bundle(tmp_path / "bc", net, CFG, ds.action_space)
+    policy = BCPolicy(bundle)
+    res = evaluate_policy(policy, CFG, n_episodes=1, seed=0, max_steps=30)
+    assert 0.0 <= res["success_rate"] <= 1.0 and res["episodes"][0]["steps"] <= 30
+    env = make_deploy_env(CFG)
+    obs, info = env.reset(seed=0)
+    policy.reset()
+    a1 = policy.act(obs, info)
+    policy.reset()
+    assert env.action_space.contains(a1)
+    np.testing.assert_array_equal(a1, policy.act(obs, info))

@@ -1,0 +1,203 @@
+"""Proxies on images whose answers can be computed by hand."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from tactilereflex_gym.reflex import ReflexParams, TactileProxies
+from tactilereflex_gym.reflex import frames as fr
+from tactilereflex_gym.reflex import proxies as px_mod
+from tactilereflex_gym.reflex.synthetic import ContactPatch, SyntheticSensor
+
+H, W = 120, 160
+
+
+def _background(seed: int = 0) -> np.ndarray:
+    # textured like a real gel (a flat image would be flagged as a camera dropout)
+    return np.random.default_rng(seed).integers(80, 120, (H, W)).astype(np.uint8)
+
+
+def _proxies(**kw) -> TactileProxies:
+    p = ReflexParams(tau=6.0, n_min=50, morph_kernel=5, gamma=1.5, alpha=0.3, parallel_sensors=False, **kw)
+    return TactileProxies(p)
+
+
+def test_blob_area_intensity_centroid_by_hand():
+    ref = _background()
+    px = _proxies()
+    px.set_reference(ref, ref)
+    img = ref.copy()
+    img[30:70, 50:100] += 40  # 40 x 50 block, dI = 40 exactly
+    r = px.update(img, ref)
+    assert r.left.support == 40 * 50
+    assert r.left.fn_raw == pytest.approx(40 * 50 * 40**1.5 / (H * W), rel=1e-6)
+    assert r.left.cop == pytest.approx((74.5, 49.5))
+    assert r.left.in_contact and not r.right.in_contact
+    assert r.right.support == 0 and r.right.fn_raw == 0.0 and r.right.cop is None
+    assert r.cop_y_mean is None and not r.dual_contact
+    assert r.fn_ema_max == pytest.approx(r.left.fn_raw)
+
+
+def test_weight_exponent_and_dual_cop():
+    ref = _background(1)
+    px = _proxies()
+    px.set_reference(ref, ref)
+    a, b = ref.copy(), ref.copy()
+    a[10:30, 10:30] += 20
+    a[60:80, 100:120] += 80  # brighter block pulls the CoP by its weight 80^1.5 vs 20^1.5
+    b[40:60, 40:60] += 30
+    r = px.update(a, b)
+    wa, wb = 20**1.5, 80**1.5
+    cy_left = (wa * 19.5 + wb * 69.5) / (wa + wb)
+    assert r.left.cop[1] == pytest.approx(cy_left)
+    assert r.cop_y_mean == pytest.approx(0.5 * (cy_left + 49.5))
+    assert r.dual_contact
+
+
+def test_opening_removes_noise_specks():
+    ref = _background(2)
+    px = _proxies()
+    px.set_reference(ref, ref)
+    img = ref.copy()
+    img[5:7, 5:7] += 50  # 2x2 speck: smaller than the 5x5 opening
+    r = px.update(img, ref)
+    assert r.left.support == 0
+
+
+def test_global_brightness_change_is_cancelled():
+    ref = _background(3)
+    px = _proxies()
+    px.set_reference(ref, ref)
+    blob = ref.copy()
+    blob[30:70, 50:100] += 40
+    base = px.update(blob, ref)
+    px.reset()
+    shifted = px.update(blob + 12, ref + 12)  # +12 grey levels everywhere, over tau
+    assert shifted.right.support == 0
+    assert shifted.left.support == base.left.support
+    assert shifted.left.fn_raw == pytest.approx(base.left.fn_raw)
+    assert shifted.left.brightness_offset == pytest.approx(12.0)
+
+
+def test_brightness_change_without_compensation_floods_the_mask():
+    ref = _background(3)
+    px = _proxies(brightness_compensation=False)
+    px.set_reference(ref, ref)
+    r = px.update(ref + 12, ref)
+    assert r.left.support == H * W and not r.left.valid  # implausible frame, flagged
+
+
+@pytest.mark.parametrize("dy", [0.5, 1.0])
+def test_known_shift_gives_expected_sy(dy):
+    s = SyntheticSensor((240, 320), seed=4, noise_std=0.0)
+    p = ReflexParams(flow_backend="farneback_full", n_min=50, parallel_sensors=False)
+    px = TactileProxies(p)
+    px.set_reference(s.render(None), s.render(None))
+    patch = ContactPatch(160, 120, 70, 55)
+    px.update(s.render(patch, 0.0), s.render(patch, 0.0))
+    r = px.update(s.render(patch, dy), s.render(patch, 0.0))
+    assert r.left.sy_raw == pytest.approx(dy, rel=0.15)
+    assert r.right.sy_raw < 0.05  # the other sensor did not move
+
+
+def test_median_is_area_invariant():
+    s = SyntheticSensor((240, 320), seed=5, noise_std=1.0)
+    p = ReflexParams(n_min=50, parallel_sensors=False)
+    px = TactileProxies(p)
+    px.set_reference(s.render(None), s.render(None))
+    small, large = ContactPatch(160, 120, 25, 20), ContactPatch(160, 120, 110, 90)
+    px.update(s.render(small, 0), s.render(large, 0))
+    r = px.update(s.render(small, 1.0), s.render(large, 1.0))
+    assert r.left.support * 5 < r.right.support
+    assert r.left.sy_raw == pytest.approx(r.right.sy_raw, rel=0.1)
+
+
+def test_reference_refreshes_only_without_contact():
+    ref = _background(6)
+    p = ReflexParams(n_min=50, parallel_sensors=False, ref_alpha=1.0, brightness_compensation=False)
+    px = TactileProxies(p)
+    px.set_reference(ref, ref)
+    drift = ref + 3  # below tau: no contact, so I_ref follows it
+    px.update(drift, drift)
+    touched = drift.copy()
+    touched[30:70, 50:100] += 40
+    r = px.update(touched, drift)
+    assert r.left.support == 2000
+    # in contact: the reference must not absorb the object
+    r2 = px.update(touched, drift)
+    assert r2.left.support == 2000
+
+
+def test_ema_follows_alpha():
+    ref = _background(7)
+    px = _proxies()
+    px.set_reference(ref, ref)
+    img = ref.copy()
+    img[30:70, 50:100] += 40
+    r0 = px.update(ref, ref)
+    r1 = px.update(img, ref)
+    assert r1.left.fn_ema == pytest.approx(0.3 * r1.left.fn_raw + 0.7 * r0.left.fn_raw)
+
+
+def test_parallel_and_serial_agree():
+    s1, s2 = SyntheticSensor((240, 320), seed=8), SyntheticSensor((240, 320), seed=9)
+    frames = [(s1.render(ContactPatch(160, 120, 60, 50), k * 0.7), s2.render(ContactPatch(150, 110, 40, 60), k * 0.3))
+              for k in range(3)]
+    out = []
+    for par in (True, False):
+        px = TactileProxies(ReflexParams(n_min=50, parallel_sensors=par))
+        px.set_reference(s1.background.astype(np.uint8), s2.background.astype(np.uint8))
+        out.append([px.update(a, b).to_dict() for a, b in frames])
+        px.close()
+    assert out[0] == out[1]
+
+
+# ------------------------------------------------------------------ bad input
+def test_update_before_reference():
+    px = _proxies()
+    with pytest.raises(RuntimeError, match="set_reference"):
+        px.update(_background(), _background())
+    assert px_mod.ERR_NO_REFERENCE.startswith("TactileProxies.update()")
+
+
+@pytest.mark.parametrize(
+    ("left", "right", "exc", "expected"),
+    [
+        (np.zeros((H, W, 3), np.uint8), np.zeros((H, W), np.uint8), ValueError,
+         fr.ERR_SHAPE.format(side="left", shape=(H, W, 3))),
+        (np.zeros((H, W), np.float32), np.zeros((H, W), np.uint8), ValueError,
+         fr.ERR_DTYPE.format(side="left", dtype="float32")),
+        (np.full((H, W), np.nan), np.zeros((H, W), np.uint8), ValueError, fr.ERR_NOT_FINITE.format(side="left")),
+        (np.zeros((H, W), np.uint8), np.zeros((H, W + 1), np.uint8), ValueError,
+         fr.ERR_MISMATCH.format(left=(H, W), right=(H, W + 1))),
+        ([[0]], np.zeros((H, W), np.uint8), TypeError, fr.ERR_NOT_ARRAY.format(side="left", kind="list")),
+        (np.zeros((H, W), np.uint8), np.zeros((4, 4), np.uint8), ValueError,
+         fr.ERR_TOO_SMALL.format(side="right", shape=(4, 4), min_side=fr.MIN_SIDE)),
+    ],
+)
+def test_bad_frames_raise_clear_errors(left, right, exc, expected):
+    px = _proxies()
+    with pytest.raises(exc) as info:
+        px.set_reference(left, right)
+    assert str(info.value) == expected
+    with pytest.raises(RuntimeError) as info:
+        px.update(left, right)  # no reference yet: that is reported first
+    assert str(info.value) == px_mod.ERR_NO_REFERENCE
+
+
+def test_frame_size_must_match_reference():
+    px = _proxies()
+    px.set_reference(_background(), _background())
+    small = np.zeros((H // 2, W // 2), np.uint8)
+    with pytest.raises(ValueError) as info:
+        px.update(small, small)
+    assert str(info.value) == fr.ERR_REF_MISMATCH.format(shape=small.shape, ref=(H, W))
+
+
+def test_uniform_frame_is_invalid():
+    ref = _background()
+    px = _proxies()
+    px.set_reference(ref, ref)
+    r = px.update(np.zeros((H, W), np.uint8), ref)
+    assert not r.left.valid and not r.valid

@@ -1,0 +1,246 @@
+"""The simulated tactile images, checked through the reflex core's proxies (issue 4)."""
+
+from __future__ import annotations
+
+import math
+import warnings
+
+import mujoco
+import numpy as np
+import pytest
+
+from tactilereflex_gym.reflex import ReflexParams, TactileProxies
+from tactilereflex_gym.sim.tactile import ERR_RNG, WARN_NONFINITE, TactileConfig, TactileSensorModel
+from tactilereflex_gym.sim.tactile_config import ERR_CONFIG, ERR_CONFIG_TYPE
+from tactilereflex_gym.sim.tactile_contact import ERR_MISSING_NAME, PadContact
+from tactilereflex_gym.sim.tactile_testscene import build_test_scene
+
+SUBSTEPS = 42  # 12 Hz control at the 2 ms physics step
+
+
+def _step(model, data, frames=1):
+    for _ in range(frames * SUBSTEPS):
+        mujoco.mj_step(model, data)
+
+
+class Rig:
+    """Test scene + sensor model + proxies, one reading per 12 Hz frame."""
+
+    def __init__(self, config=None, seed=1, **scene):
+        self.model, self.data = build_test_scene(**scene)
+        self.sensor = TactileSensorModel(self.model, config or TactileConfig())
+        self.sensor.reset(np.random.default_rng(seed))
+        self.proxies = TactileProxies(ReflexParams())
+        self.proxies.set_reference(*self.sensor.render(self.data))
+
+    def squeeze(self, force, settle_frames=8):
+        self.data.ctrl[:] = force
+        _step(self.model, self.data, settle_frames)
+        self.proxies.reset()
+        self.read()
+
+    def read(self, frames=1):
+        out = []
+        for _ in range(frames):
+            _step(self.model, self.data)
+            out.append(self.proxies.update(*self.sensor.render(self.data), refresh_reference=False))
+        return out
+
+    def remove_support(self):
+        g = self.model.geom("support").id
+        self.model.geom_contype[g] = 0
+        self.model.geom_conaffinity[g] = 0
+
+
+def _sy(readings):
+    return np.array([[r.left.sy_raw, r.right.sy_raw] for r in readings])
+
+
+# ---------------------------------------------------------------------- configuration / api
+def test_config_rejects_impossible_values():
+    with pytest.raises(ValueError, match=ERR_CONFIG.split("{")[0]):
+        TactileConfig(width=8)
+    with pytest.raises(ValueError, match="vignette"):
+        TactileConfig(vignette=1.5)
+    with pytest.raises(ValueError, match=ERR_CONFIG_TYPE.split("{")[0].replace(".", r"\.")):
+        TactileConfig(noise_std_grey=math.nan)
+
+
+def test_reset_needs_a_generator():
+    model, _ = build_test_scene()
+    sensor = TactileSensorModel(model, TactileConfig(width=160, height=120))
+    with pytest.raises(TypeError, match="numpy Generator"):
+        sensor.reset(0)
+    assert "np_random" in ERR_RNG
+
+
+def test_model_without_pads_is_refused():
+    model = mujoco.MjModel.from_xml_string("<mujoco><worldbody><geom size='1'/></worldbody></mujoco>")
+    with pytest.raises(ValueError, match="conventions"):
+        TactileSensorModel(model)
+    assert "pad" in ERR_MISSING_NAME
+
+
+@pytest.mark.parametrize("size", [(640, 480), (160, 120), (320, 200)])
+def test_frames_are_uint8_of_the_configured_size(size):
+    model, data = build_test_scene()
+    left, right = TactileSensorModel(model, TactileConfig(width=size[0], height=size[1])).render(data)
+    for img in (left, right):
+        assert img.dtype == np.uint8 and img.shape == (size[1], size[0]) and img.flags.c_contiguous
+
+
+def test_images_are_a_function_of_state_and_seed():
+    def run(seed):
+        model, data = build_test_scene()
+        sensor = TactileSensorModel(model, TactileConfig(width=160, height=120))
+        sensor.reset(np.random.default_rng(seed))
+        data.ctrl[:] = 2.0
+        frames = []
+        for _ in range(3):
+            _step(model, data)
+            frames.extend(sensor.render(data))
+        return frames
+
+    a, b, c = run(5), run(5), run(6)
+    assert all(np.array_equal(x, y) for x, y in zip(a, b, strict=True))
+    assert not all(np.array_equal(x, y) for x, y in zip(a, c, strict=True))
+
+
+def test_randomisation_changes_parameters_within_the_spread():
+    model, _ = build_test_scene()
+    sensor = TactileSensorModel(model, TactileConfig(width=160, height=120, randomize=0.2))
+    base = TactileConfig()
+    seen = set()
+    for seed in range(3):
+        sensor.reset(np.random.default_rng(seed))
+        ratio = sensor.params.noise_std_grey / base.noise_std_grey
+        assert 0.8 <= ratio <= 1.2
+        seen.add(round(ratio, 6))
+    assert len(seen) == 3
+
+
+# ---------------------------------------------------------------------- what the images must do
+def test_no_contact_gives_no_support_despite_flicker():
+    rig = Rig(TactileConfig(gain_flicker_std=0.01))
+    for r in rig.read(20):
+        assert not r.left.in_contact and not r.right.in_contact
+
+
+def test_global_brightness_change_is_cancelled():
+    rig = Rig()
+    left, right = rig.sensor.render(rig.data)
+    brighter = [np.clip(f.astype(np.int16) + 25, 0, 255).astype(np.uint8) for f in (left, right)]
+    r = rig.proxies.update(*brighter, refresh_reference=False)
+    assert not r.left.in_contact and not r.right.in_contact
+
+
+def test_pressing_harder_raises_fn_and_area_monotonically():
+    rig = Rig()
+    fn, area = [], []
+    for force in (0.5, 1.0, 2.0, 4.0):
+        rig.squeeze(force)
+        r = rig.read()[0]
+        fn.append((r.left.fn_raw, r.right.fn_raw))
+        area.append((r.left.support, r.right.support))
+    fn, area = np.array(fn), np.array(area)
+    assert np.all(np.diff(fn, axis=0) > 0), fn
+    assert np.all(np.diff(area, axis=0) > 0), area
+    assert np.all(area[0] >= ReflexParams().n_min)
+
+
+@pytest.fixture(scope="module")
+def protocol():
+    """Static hold, then liftoff, a downward push and a twist, each with S_y per frame."""
+    rig = Rig(mass=0.08)
+    rig.squeeze(2.0)
+    out = {"static": _sy(rig.read(60))}
+    rig.remove_support()
+    out["liftoff"] = _sy(rig.read(4))
+    body = rig.model.body("cup").id
+    rig.data.xfrc_applied[body, 2] = -1.0
+    out["push"] = _sy(rig.read(2))
+    rig.data.xfrc_applied[body, 2] = 0.0
+    rig.read(6)
+    rig.data.xfrc_applied[body, 3] = 0.05  # torque about the grasp axis: rotational slip
+    out["twist"] = _sy(rig.read(3))
+    rig.data.xfrc_applied[body, 3] = 0.0
+    return out
+
+
+def test_static_hold_stays_at_the_noise_floor(protocol):
+    static = protocol["static"]
+    assert np.all(static > 0)  # flow noise exists: a floor, not a dead channel
+    # the median over the support keeps the floor similar on both sides
+    p95 = np.percentile(static, 95, axis=0)
+    assert 0.5 < p95[0] / p95[1] < 2.0
+
+
+@pytest.mark.parametrize("event", ["liftoff", "push", "twist"])
+def test_events_peak_clearly_above_the_static_floor(protocol, event):
+    ceiling = np.percentile(protocol["static"], 99.9)
+    assert protocol[event].max() > 2.0 * ceiling, (event, protocol[event].max(), ceiling)
+
+
+def test_slip_moves_the_object_texture_by_the_slip_distance():
+    # a kinematic jump of the cup makes the solver report large transient friction, so the elastic
+    # shear is switched off here to see the object-fixed texture alone
+    rig = Rig(TactileConfig(shear_compliance_m_per_n=0.0, twist_compliance_rad_per_nm=0.0))
+    rig.squeeze(2.0)
+    rig.read(2)
+    shift_px = 2.0
+    free = rig.model.joint("cup_free").qposadr[0]
+    sensor = rig.sensor
+    # image +y is world -z: slide the cup down by exactly 2 px of gel, loads unchanged
+    rig.data.qpos[free + 2] -= shift_px / sensor.px_per_m
+    rig.data.qvel[:] = 0
+    mujoco.mj_forward(rig.model, rig.data)
+    r = rig.proxies.update(*sensor.render(rig.data), refresh_reference=False)
+    for s in (r.left, r.right):
+        assert s.sy_raw == pytest.approx(shift_px, rel=0.3)
+
+
+def test_load_decrease_moves_the_centre_of_pressure_up():
+    rig = Rig(mass=0.25)
+    rig.squeeze(4.0)
+    rig.remove_support()
+    rig.read(8)
+    before = [r.cop_y_mean for r in rig.read(10)]
+    body = rig.model.body("cup").id
+    for mass in np.linspace(0.25, 0.05, 6):
+        rig.model.body_mass[body] = mass
+        rig.read()
+    after = [r.cop_y_mean for r in rig.read(5)]
+    assert None not in before + after
+    shift = np.mean(after) - np.mean(before)
+    assert shift < 0  # image y is along gravity: less weight, less downward gel shear
+    assert abs(shift) > 5 * max(np.std(before), 0.05)
+
+
+def test_off_centre_grasp_asymmetry_with_area_invariant_shear_noise():
+    rig = Rig(right_pad_pitch_deg=4.0)
+    rig.squeeze(2.0)
+    readings = rig.read(40)
+    fn = np.array([[r.left.fn_raw, r.right.fn_raw] for r in readings]).mean(0)
+    area = np.array([[r.left.support, r.right.support] for r in readings]).mean(0)
+    assert fn[0] / fn[1] > 3 and area[0] / area[1] > 3
+    p95 = np.percentile(_sy(readings), 95, axis=0)
+    assert 0.5 < p95[0] / p95[1] < 2.0
+
+
+def test_non_finite_contact_state_renders_no_contact():
+    rig = Rig()
+    rig.squeeze(2.0)
+    probe = rig.sensor.probe
+    real_read = probe.read
+
+    def broken(data):
+        left, right = real_read(data)
+        return PadContact(math.nan, left.ft, left.tz, left.gap, left.surf), right
+
+    probe.read = broken
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        left, _ = rig.sensor.render(rig.data)
+    assert any(WARN_NONFINITE in str(w.message) for w in caught)
+    r = rig.proxies.update(left, left, refresh_reference=False)
+    assert not r.left.in_contact
