@@ -30,14 +30,19 @@ SHAPE = (480, 640)
 SHIFTS = (0.2, 0.5, 1.0, 2.0)
 # semi-axes as fractions of the frame: small, medium and large contacts
 SIZES = {"small": (0.06, 0.08), "medium": (0.14, 0.18), "large": (0.28, 0.32)}
+REFERENCE = dict(flow_backend="farneback_full", farneback_levels=3, farneback_iterations=3)
+"""The paper's definition: Farneback on the full frame, OpenCV's standard 0.5/3/15/3/5/1.2 settings."""
 CONFIGS = {
-    "farneback_full (reference)": dict(flow_backend="farneback_full"),
-    "farneback_roi d1": dict(flow_backend="farneback_roi", flow_downscale=1),
-    "farneback_roi d2 (default)": dict(flow_backend="farneback_roi", flow_downscale=2),
-    "farneback_roi d3": dict(flow_backend="farneback_roi", flow_downscale=3),
-    "dis ultrafast d1": dict(flow_backend="dis", flow_downscale=1, dis_preset="ultrafast"),
-    "dis fast d1": dict(flow_backend="dis", flow_downscale=1, dis_preset="fast"),
-    "dis medium d1": dict(flow_backend="dis", flow_downscale=1, dis_preset="medium"),
+    "farneback_full 3 levels (reference)": REFERENCE,
+    "farneback_full 1 level": dict(flow_backend="farneback_full"),
+    "farneback_roi (default)": dict(flow_backend="farneback_roi"),
+    "farneback_roi budget 16k": dict(flow_backend="farneback_roi", flow_max_pixels=16384),
+    "farneback_roi budget 64k": dict(flow_backend="farneback_roi", flow_max_pixels=65536),
+    "farneback_roi tile 24": dict(flow_backend="farneback_roi", flow_tile=24),
+    "farneback_roi crop, no budget": dict(flow_backend="farneback_roi", flow_max_pixels=10**7),
+    "farneback_roi downscale 2": dict(flow_backend="farneback_roi", flow_downscale=2, flow_max_pixels=10**7),
+    "dis ultrafast": dict(flow_backend="dis", dis_preset="ultrafast"),
+    "dis medium": dict(flow_backend="dis", dis_preset="medium"),
 }
 
 
@@ -73,7 +78,7 @@ def accuracy(configs: dict, sigmas, seed: int) -> dict[str, dict[str, float]]:
         for size in SIZES:
             for shift in SHIFTS:
                 seq_l, seq_r = sy_pairs(sl, size, shift), sy_pairs(sr, size, shift)
-                ref = measure_sy(ReflexParams(flow_backend="farneback_full", n_min=25), seq_l, seq_r, bg_l, bg_r)
+                ref = measure_sy(ReflexParams(n_min=25, **REFERENCE), seq_l, seq_r, bg_l, bg_r)
                 for name, cfg in configs.items():
                     got = measure_sy(ReflexParams(n_min=25, **cfg), seq_l, seq_r, bg_l, bg_r)
                     for g, r in zip(got, ref, strict=True):
@@ -82,23 +87,25 @@ def accuracy(configs: dict, sigmas, seed: int) -> dict[str, dict[str, float]]:
     return out
 
 
-def rate(cfg: dict, size: str, cycles: int, seed: int) -> float:
-    """Median cycles per second of proxies + controller on a slipping contact."""
+def rate(cfg: dict, size: str, cycles: int, seed: int) -> tuple[float, float]:
+    """Median cycles per second (wall clock) and median CPU ms per cycle (all threads; less
+    sensitive to other users of the machine) of proxies + controller on a slipping contact."""
     sl, sr = SyntheticSensor(SHAPE, seed=seed), SyntheticSensor(SHAPE, seed=seed + 1)
     bg_l, bg_r = sl.render(None), sr.render(None)
     frames = [(sl.render(patch(size), 0.5 * k), sr.render(patch(size, 10.0), 0.3 * k)) for k in range(8)]
     params = ReflexParams(n_min=25, f_stop=0.5, **cfg)
     px, ctl = TactileProxies(params), ReflexController(params)
     px.set_reference(bg_l, bg_r)
-    times = []
+    times, cpu = [], []
     for k in range(cycles + 3):
         a, b = frames[k % len(frames)]
-        t0 = time.perf_counter()
+        c0, t0 = time.process_time(), time.perf_counter()
         reading = px.update(a, b, refresh_reference=False)
         ctl.step(reading, 0.03)
         times.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
     px.close()
-    return 1.0 / statistics.median(times[3:])
+    return 1.0 / statistics.median(times[3:]), 1e3 * statistics.median(cpu[3:])
 
 
 def main() -> None:
@@ -111,15 +118,18 @@ def main() -> None:
     print(f"reflex core benchmark: {SHAPE[1]}x{SHAPE[0]} frames, OpenCV {cv2.__version__}, "
           f"{os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f} (shared machine)")
     acc = accuracy(CONFIGS, sigmas, args.seed)
-    head = f"{'backend':28s} " + " ".join(f"{s + ' Hz':>10s}" for s in SIZES) + f" {'err vs full':>12s} {'err vs truth':>13s}"
+    head = (f"{'backend':36s} " + " ".join(f"{s + ' Hz':>9s}" for s in SIZES)
+            + f" {'CPU ms (large)':>14s} {'err vs full':>11s} {'err vs truth':>12s}")
     print(head)
     print("-" * len(head))
     for name, cfg in CONFIGS.items():
-        hz = [rate(cfg, size, cycles if "full" not in name else max(3, cycles // 5), args.seed) for size in SIZES]
+        res = [rate(cfg, size, cycles if "full" not in name else max(3, cycles // 5), args.seed) for size in SIZES]
         a = acc[name]
-        print(f"{name:28s} " + " ".join(f"{h:10.1f}" for h in hz) + f" {100 * a['vs_full']:11.1f}% {100 * a['vs_truth']:12.1f}%")
-    print("Hz: dual-sensor cycle (two frames -> proxies -> controller), median; errors: worst relative S_y error "
-          f"over shifts {SHIFTS} px/frame, contact sizes {tuple(SIZES)}, texture sigmas {sigmas}.")
+        print(f"{name:36s} " + " ".join(f"{h:9.1f}" for h, _ in res) + f" {res[-1][1]:14.1f}"
+              f" {100 * a['vs_full']:10.1f}% {100 * a['vs_truth']:11.1f}%")
+    print("Hz: dual-sensor cycle (two 640x480 frames -> proxies -> controller), median wall clock; CPU ms: median "
+          "process CPU time per cycle, both threads. Errors: worst relative S_y error over shifts "
+          f"{SHIFTS} px/frame, contact sizes {tuple(SIZES)}, texture sigmas {sigmas}.")
 
 
 if __name__ == "__main__":

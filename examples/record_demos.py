@@ -18,7 +18,7 @@ import sys
 import numpy as np
 
 from policies.demos import record_demonstrations
-from policies.demos_source import demo_trajectory_of
+from policies.demos_source import control_hz_of, demo_trajectory_of
 from policies.learning_env import LearningEnvConfig
 from policies.trajectory import JointTrajectory, TrajectoryPolicy
 
@@ -31,7 +31,7 @@ def replay_demonstrator(speed_range: tuple[float, float], offset_rad: float):
         q = demo.q.copy()
         q[:, 0] += rng.uniform(-offset_rad, offset_rad)  # pour towards a slightly different target
         varied = JointTrajectory(demo.t, q, demo.stroke, demo.effort, meta=demo.meta)
-        hz = getattr(env.unwrapped, "control_hz", 12.0)
+        hz = control_hz_of(env)
         return TrajectoryPolicy(varied, control_hz=hz, speed=float(rng.uniform(*speed_range)))
 
     return make

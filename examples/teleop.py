@@ -16,6 +16,7 @@ import time
 import gymnasium as gym
 
 import tactilereflex_gym  # noqa: F401  (registers the env ids)
+from policies.demos_source import control_hz_of
 from policies.teleop import KeyboardTeleop
 from policies.trajectory import TrajectoryRecorder
 from wrappers import TactileReflexWrapper
@@ -33,9 +34,9 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
 
     env = gym.make("TactileReflex/Pour-v0", cup=args.cup, volume_ml=args.volume_ml, arm_mode="ee_delta")
-    env = TactileReflexWrapper(env, params=args.params)
+    env = TactileReflexWrapper(env, params=args.params, control_hz=control_hz_of(env))
     teleop = KeyboardTeleop.for_env(env, nominal_effort=args.effort)
-    hz = float(getattr(env.unwrapped, "control_hz", 12.0))
+    hz = control_hz_of(env)
     recorder = TrajectoryRecorder(hz, meta={"source": "keyboard teleop", "env": "TactileReflex/Pour-v0",
                                             "cup": args.cup, "volume_ml": args.volume_ml})
     obs, info = env.reset(seed=args.seed)

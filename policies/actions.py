@@ -42,6 +42,7 @@ class ActionMapping:
         control_hz: float = 12.0,
         arm_residual: float = 0.15,
         stroke_residual: float = 0.005,
+        min_effort: float = 50.0,
     ) -> None:
         if mode not in ACTION_MODES:
             raise ValueError(ERR_ACTION_MODE.format(mode=mode, choices=ACTION_MODES))
@@ -56,6 +57,7 @@ class ActionMapping:
         self.control_hz = float(control_hz)
         self.arm_residual = float(arm_residual)
         self.stroke_residual = float(stroke_residual)
+        self.min_effort = float(min_effort)
 
     @classmethod
     def for_space(cls, space: spaces.Space, **kwargs) -> ActionMapping:
@@ -73,11 +75,12 @@ class ActionMapping:
         if self.mode == "absolute":
             a = self.low + (u + 1.0) * 0.5 * (self.high - self.low)
         else:
-            q, stroke, _ = self.demo.sample(step / self.control_hz)
+            q, stroke, effort = self.demo.sample(step / self.control_hz)
             a = np.empty(ARM_DIM + 2)
             a[:ARM_DIM] = q + self.arm_residual * u[:ARM_DIM]
             a[ARM_DIM] = stroke + self.stroke_residual * u[ARM_DIM]
-            a[ARM_DIM + 1] = (u[ARM_DIM + 1] + 1.0) * 0.5 * self.high[ARM_DIM + 1]
+            squeeze = max((u[ARM_DIM + 1] + 1.0) * 0.5 * self.high[ARM_DIM + 1], self.min_effort)
+            a[ARM_DIM + 1] = squeeze if effort > 0 else 0.0
         return np.clip(a, self.low, self.high).astype(np.float32)
 
     def to_dict(self) -> dict:
@@ -89,6 +92,7 @@ class ActionMapping:
             "control_hz": self.control_hz,
             "arm_residual": self.arm_residual,
             "stroke_residual": self.stroke_residual,
+            "min_effort": self.min_effort,
         }
 
     @classmethod
@@ -101,6 +105,7 @@ class ActionMapping:
             control_hz=d.get("control_hz", 12.0),
             arm_residual=d.get("arm_residual", 0.15),
             stroke_residual=d.get("stroke_residual", 0.005),
+            min_effort=d.get("min_effort", 50.0),
         )
 
 

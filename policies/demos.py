@@ -78,10 +78,14 @@ class _EpisodeRecorder(gym.Wrapper):
     this does the same with lists and hands complete episodes to ``minari.create_dataset_from_buffers``.
     """
 
-    def __init__(self, env: gym.Env) -> None:
+    def __init__(self, env: gym.Env, episodes: list[Any] | None = None) -> None:
         super().__init__(env)
-        self.episodes: list[Any] = []
+        self.episodes: list[Any] = episodes if episodes is not None else []
         self._cur: dict[str, Any] | None = None
+
+    def reset_done(self) -> None:
+        """Store an episode still in progress (it ends where it stands)."""
+        self._finish()
 
     def _finish(self) -> None:
         from minari.data_collector import EpisodeBuffer
@@ -152,13 +156,16 @@ def record_demonstrations(
     overwrite: bool = False,
     description: str = "",
     algorithm_name: str = "demonstrator",
+    vary: Callable[[np.random.Generator], dict[str, Any]] | None = None,
 ) -> dict[str, Any]:
     """Run ``n_episodes`` of a demonstrator under the reflex and write a Minari dataset.
 
     ``make_policy(env, rng)`` builds the demonstrator for one episode (``env`` is the deploy env:
     base + reflex wrapper; ``rng`` a seeded generator for per-episode randomisation); it returns an
-    object with ``act(raw_obs, info)`` and optionally ``finished``. Returns the summary also stored in
-    the dataset metadata.
+    object with ``act(raw_obs, info)`` and optionally ``finished``. ``vary(rng)``, when given, draws
+    env kwargs per episode (cup, volume_ml, target_pos, ...: the env is rebuilt for that episode; the
+    observation and action spaces must not change). Returns the summary also stored in the dataset
+    metadata (per-episode seed, env kwargs and outcome).
     """
     import minari
 
@@ -172,15 +179,23 @@ def record_demonstrations(
             if not overwrite:
                 raise FileExistsError(ERR_DATASET_EXISTS.format(id=dataset_id, root=path))
             minari.delete_dataset(dataset_id)
-        deploy = wrap_reflex(make_base_env(cfg), cfg)
-        observed = PolicyObservationWrapper(deploy, cfg.obs_mode, cfg.horizon_steps)
-        env = _EndWithDemonstrator(observed)
-        collector = _EpisodeRecorder(env)
         rng = np.random.default_rng(seed)
         episodes = []
+        stored: list[Any] = []
+        collector = None
         for _ in range(n_episodes):
             ep_seed = int(rng.integers(2**31 - 1))
-            policy = make_policy(deploy, np.random.default_rng(ep_seed))
+            ep_rng = np.random.default_rng(ep_seed)
+            kwargs = vary(ep_rng) if vary is not None else {}
+            if collector is None or vary is not None:
+                if collector is not None:
+                    collector.reset_done()
+                    collector.close()
+                deploy = wrap_reflex(make_base_env(cfg, **kwargs), cfg)
+                observed = PolicyObservationWrapper(deploy, cfg.obs_mode, cfg.horizon_steps)
+                env = _EndWithDemonstrator(observed)
+                collector = _EpisodeRecorder(env, stored)
+            policy = make_policy(deploy, ep_rng)
             env.policy = policy
             env.max_steps = max_steps
             _, info = collector.reset(seed=ep_seed)
@@ -194,6 +209,7 @@ def record_demonstrations(
             episodes.append(
                 {
                     "seed": ep_seed,
+                    "env_kwargs": kwargs,
                     "steps": steps,
                     "success": bool(info.get("is_success", False)),
                     "deformed": bool(info.get("deformed", False)),
@@ -205,7 +221,7 @@ def record_demonstrations(
             # Raw arrays, not JPEG: the 2-channel tactile frames are a signal, not a photo.
             dataset = minari.create_dataset_from_buffers(
                 dataset_id=dataset_id,
-                buffer=collector.episodes,
+                buffer=(collector.reset_done() or stored),
                 observation_space=observed.observation_space,
                 action_space=deploy.action_space,
                 algorithm_name=algorithm_name,

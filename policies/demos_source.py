@@ -69,6 +69,25 @@ def as_joint_trajectory(demo: Any, nominal_effort: float = 1200.0) -> JointTraje
     )
 
 
+def control_hz_of(env: gym.Env, default: float = 12.0) -> float:
+    """The env's control rate: ``control_hz`` if declared, else ``1 / control_dt``, else ``default``."""
+    base = env.unwrapped
+    hz = getattr(base, "control_hz", None)
+    if hz is None and getattr(base, "control_dt", None):
+        hz = 1.0 / float(base.control_dt)
+    return float(hz) if hz else float(default)
+
+
+def mujoco_model_data(env: gym.Env) -> tuple[Any, Any]:
+    """``(MjModel, MjData)`` of a MuJoCo env (``env.model``/``env.data`` or ``env.world.model``/``.data``)."""
+    base = env.unwrapped
+    for holder in (base, getattr(base, "world", None)):
+        model, data = getattr(holder, "model", None), getattr(holder, "data", None)
+        if model is not None and data is not None:
+            return model, data
+    return None, None
+
+
 def demo_trajectory_of(env: gym.Env, **kwargs: Any) -> JointTrajectory:
     """``env.unwrapped.demo_trajectory(**kwargs)`` converted by :func:`as_joint_trajectory`."""
     fn = getattr(env.unwrapped, "demo_trajectory", None)

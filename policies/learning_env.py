@@ -45,6 +45,9 @@ class LearningEnvConfig:
     obs_mode: str = "tactile"
     action_mode: str = "residual"
     policy_tactile_size: tuple[int, int] = (48, 64)
+    tactile_resolution: tuple[int, int] | None = None
+    """Full tactile frame size (h, w) the env renders and the reflex sees; None = the env's default
+    (640x480). Smaller is faster, but the reflex thresholds must be calibrated at that size."""
     control_hz: float = 12.0
     horizon_steps: float = 240.0
     env_kwargs: dict[str, Any] = field(default_factory=dict)
@@ -52,12 +55,15 @@ class LearningEnvConfig:
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
         d["policy_tactile_size"] = list(self.policy_tactile_size)
+        d["tactile_resolution"] = list(self.tactile_resolution) if self.tactile_resolution else None
         return d
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> LearningEnvConfig:
         d = dict(d)
         d["policy_tactile_size"] = tuple(d.get("policy_tactile_size", (48, 64)))
+        res = d.get("tactile_resolution")
+        d["tactile_resolution"] = tuple(res) if res else None
         return cls(**d)
 
 
@@ -68,6 +74,11 @@ def make_base_env(cfg: LearningEnvConfig, **overrides: Any) -> gym.Env:
         return ContractStubEnv(
             policy_tactile_size=cfg.policy_tactile_size, control_hz=cfg.control_hz, **kwargs
         )
+    if cfg.tactile_resolution is not None and "tactile" not in kwargs:
+        from tactilereflex_gym.sim.tactile import TactileConfig
+
+        h, w = cfg.tactile_resolution
+        kwargs["tactile"] = TactileConfig(width=int(w), height=int(h))
     return gym.make(
         cfg.env_id, policy_tactile_size=tuple(cfg.policy_tactile_size), control_hz=cfg.control_hz, **kwargs
     )
@@ -85,7 +96,9 @@ def wrap_reflex(env: gym.Env, cfg: LearningEnvConfig) -> gym.Env:
             from wrappers.reflex_wrapper import TactileReflexWrapper
         except ImportError as exc:
             raise ImportError(ERR_WRAPPER_MISSING.format(exc=exc)) from exc
-    return TactileReflexWrapper(env, params=cfg.params, channels=cfg.channels, enabled=cfg.reflex)
+    return TactileReflexWrapper(
+        env, params=cfg.params, channels=cfg.channels, enabled=cfg.reflex, control_hz=cfg.control_hz
+    )
 
 
 def demo_for(cfg: LearningEnvConfig, env: gym.Env | None = None) -> JointTrajectory | None:

@@ -21,7 +21,7 @@ def test_compose_frame_puts_panels_side_by_side():
     f = video.compose_frame(*_frames(rng), caption="t=0", height=120)
     assert f.dtype == np.uint8 and f.ndim == 3 and f.shape[2] == 3
     assert f.shape[0] == 120 + 22
-    assert f.shape[1] == 160 + 2 * 160  # tactile 4:3 panels scaled to the scene height
+    assert f.shape[1] == 160 + 80  # 4:3 tactile panels, each half the scene height, stacked
     assert f.shape[0] % 2 == 0 and f.shape[1] % 2 == 0
 
 

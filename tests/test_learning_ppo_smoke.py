@@ -13,8 +13,8 @@ from policies import SB3Policy
 from policies.learning_env import make_deploy_env, make_learning_env
 from policies.learning_report import compare_runs
 from policies.rl_training import add_arguments, train
-from policies.sb3_policy import ERR_BUNDLE_MISSING
 from policies.safety_stats import EPISODES_CSV
+from policies.sb3_policy import ERR_BUNDLE_MISSING
 
 
 def _args(tmp_path, name, *extra):
@@ -83,3 +83,13 @@ def test_sb3_policy_rejects_a_non_bundle(tmp_path):
     with pytest.raises(FileNotFoundError, match="not a policy bundle"):
         SB3Policy(tmp_path)
     assert "train_pour.py" in ERR_BUNDLE_MISSING
+
+
+def test_sac_smoke_and_bad_budget(tmp_path):
+    summary = train(_args(tmp_path, "sac", "--algo", "sac", "--total-timesteps", "64", "--n-envs", "1",
+                          "--batch-size", "16", "--eval-freq", "64", "--eval-episodes", "1"))  # fmt: skip
+    assert summary["total_timesteps"] >= 64
+    policy = SB3Policy(tmp_path / "sac" / "final")
+    assert policy.spec["algorithm"] == "SAC"
+    with pytest.raises(ValueError, match="--total-timesteps must be a positive integer"):
+        train(_args(tmp_path, "bad", "--total-timesteps", "0"))

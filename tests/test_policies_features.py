@@ -36,10 +36,14 @@ def test_residual_mapping_follows_the_demo():
     u = np.zeros(8)
     u[7] = -1.0
     for step in (0, 30, 60):
-        q, stroke, _ = demo.sample(step / 12.0)
+        q, stroke, effort = demo.sample(step / 12.0)
         a = m(u, step)
         np.testing.assert_allclose(a[:6], q, atol=1e-6)
-        assert a[6] == pytest.approx(stroke) and a[7] == 0.0
+        assert a[6] == pytest.approx(stroke)
+        # open intent -> effort 0; hold intent -> never below min_effort (0 would mean "open")
+        assert a[7] == (pytest.approx(m.min_effort) if effort > 0 else 0.0)
+    u[7] = 1.0
+    assert m(u, 60)[7] == pytest.approx(env.action_space.high[7])
 
 
 def test_wrapper_spaces_and_phase():
@@ -50,7 +54,7 @@ def test_wrapper_spaces_and_phase():
     obs, _ = env.reset(seed=0)
     assert env.observation_space.contains(obs)
     assert env.action_space.low.min() == -1.0 and env.action_space.high.max() == 1.0
-    for k in range(3):
+    for _ in range(3):
         obs, *_ = env.step(np.zeros(8, np.float32))
     assert obs["phase"][0] == pytest.approx(0.3)
 

@@ -146,6 +146,19 @@ def test_closing_never_goes_below_the_policy_stroke():
     recs = run(env, lambda k, obs: action(0.07 if k < 3 else 0.05, 1200.0), steps=40)
     assert "HOLDING" not in {r["state"] for r in recs}
     assert min(r["sent_cmd"][0] for r in recs) >= 0.05 - 1e-7
+    # reached without contact: back to pass-through at the policy's stroke
+    assert recs[-1]["state"] == "IDLE" and not recs[-1]["intervened"]
+
+
+def test_closing_towards_a_lower_stroke_is_rate_limited_again():
+    """After a stop at the policy's stroke, a lower stroke closes by close_step per cycle again."""
+    params = ReflexParams.preset("soft")
+    env = TactileReflexWrapper(SyntheticGraspEnv(width_m=0.02, liftoff_s=100.0), params=params)
+    recs = run(env, lambda k, obs: action(0.07 if k < 3 else (0.05 if k < 30 else 0.0), 1200.0), steps=45)
+    strokes = np.array([r["sent_cmd"][0] for r in recs[30:] if r["state"] == "CLOSING"])
+    assert len(strokes) >= 3
+    assert strokes[0] >= 0.05 - params.close_step - 1e-6
+    np.testing.assert_allclose(np.diff(strokes), -params.close_step, atol=1e-9)
 
 
 def test_open_intent_leaves_holding_and_passes_through():
@@ -186,13 +199,13 @@ def test_slow_teleop_closing_is_taken_over_at_contact():
 def test_pass_through_sends_the_policy_command_and_logs_proxies():
     env = TactileReflexWrapper(SyntheticGraspEnv(), params="soft", enabled=False)
     recs = run(env, grasp)
-    for r, a in zip(recs, env.unwrapped.received_actions):
+    for r, a in zip(recs, env.unwrapped.received_actions, strict=True):
         assert r["state"] == STATE_OFF and not r["intervened"]
         assert (a[6], a[7]) == pytest.approx(r["policy_cmd"])
         assert r["fired"] == ()
     contact = [r for r in recs if r["proxies"]["dual_contact"]]
     assert contact, "pass-through still computes the proxies"
-    assert all(np.isfinite(r["proxies"]["fn_raw_l"]) for r in recs)
+    assert all(r["proxies"]["fn_raw_l"] is not None for r in recs)
     assert max(r["proxies"]["fn_raw_l"] for r in contact) > ReflexParams.preset("soft").f_stop
     assert recs[-1]["n_slip"] == 0
     assert recs[-1]["n_slip_frames"] > 0, "slip frames are still detected and counted"
@@ -205,7 +218,7 @@ def test_reset_clears_the_reflex_state():
     second = run(env, grasp, steps=1)
     r = second[0]
     assert r["state"] == "IDLE" and r["n_steps"] == 1 and r["n_slip"] == 0 and r["step"] == 0
-    assert np.isnan(r["p_hold"]) and np.isnan(r["e_nominal"])
+    assert r["p_hold"] is None and r["e_nominal"] is None
     assert r["fn_peak"] < first[-1]["fn_peak"], "the peak of the previous episode is forgotten"
 
 
@@ -213,3 +226,22 @@ def test_same_seed_same_episode():
     recs = [run(TactileReflexWrapper(SyntheticGraspEnv(), params="soft"), grasp, seed=5) for _ in range(2)]
     assert [r["sent_cmd"] for r in recs[0]] == [r["sent_cmd"] for r in recs[1]]
     assert [r["proxies"]["sy_raw_l"] for r in recs[0]] == [r["proxies"]["sy_raw_l"] for r in recs[1]]
+
+
+def test_double_wrapping_warns():
+    from wrappers.reflex_wrapper import WARN_DOUBLE_WRAP
+
+    inner = TactileReflexWrapper(SyntheticGraspEnv(), params="soft")
+    with pytest.warns(UserWarning, match=pattern(WARN_DOUBLE_WRAP)):
+        TactileReflexWrapper(inner, params="soft")
+
+
+def test_missing_control_hz_warns_and_defaults():
+    from wrappers.reflex_wrapper import DEFAULT_CONTROL_HZ, WARN_NO_CONTROL_HZ
+
+    base = SyntheticGraspEnv()
+    del base.control_hz
+    with pytest.warns(UserWarning, match=pattern(WARN_NO_CONTROL_HZ)):
+        env = TactileReflexWrapper(base, params="soft")
+    assert env.control_hz == DEFAULT_CONTROL_HZ
+    assert TactileReflexWrapper(base, params="soft", control_hz=20.0).control_hz == 20.0

@@ -60,7 +60,9 @@ def test_empty_recorder_refuses_to_write(tmp_path):
 
 
 def _hlines(ax):
-    return {round(float(line.get_ydata()[0]), 6) for line in ax.get_lines() if len(set(line.get_ydata())) == 1}
+    return {
+        round(float(line.get_ydata()[0]), 6) for line in ax.get_lines() if len(set(line.get_ydata())) == 1
+    }
 
 
 def test_plot_panels_and_thresholds(tmp_path, episode):

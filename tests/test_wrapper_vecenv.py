@@ -58,12 +58,13 @@ def test_sb3_vec_envs(kind):
     try:
         venv.seed(3)
         venv.reset()
-        states = []
+        states, n_steps = [], []
         for k in range(40):
             _, _, dones, infos = venv.step(grasp_actions(2, k))
             states.append([i["reflex"]["state"] for i in infos])
-        # 3 s episodes at 12 Hz: both envs grasped, auto-reset and started again in IDLE
-        assert ["HOLDING", "HOLDING"] in states
-        assert states[36] == ["IDLE", "IDLE"]
+            n_steps.append([i["reflex"]["n_steps"] for i in infos])
+        # 3 s episodes at 12 Hz: both envs grasped, then auto-reset cleared the reflex
+        assert states[35] == ["HOLDING", "HOLDING"]
+        assert n_steps[35] == [36, 36] and n_steps[36] == [1, 1]
     finally:
         venv.close()

@@ -97,10 +97,9 @@ class FrozenEffortWrapper(TactileReflexWrapper):
         return STATE_FROZEN if self._frozen is not None else super()._state_label()
 
     def _extra_record(self) -> dict[str, Any]:
-        nan = float("nan")
         frozen = self._frozen
         return {
             "frozen": frozen is not None,
-            "p_grasp": nan if frozen is None else frozen[0],
-            "e_grasp": nan if frozen is None else frozen[1],
+            "p_grasp": None if frozen is None else frozen[0],
+            "e_grasp": None if frozen is None else frozen[1],
         }

@@ -45,8 +45,12 @@ ERR_RESET_GRIPPER = (
 ERR_MARGIN = "intent_margin={value!r} must be a finite number >= 0 metres"
 ERR_STALE_LIMIT = "stale_limit={value!r} must be None (no check) or an integer >= 1"
 ERR_CONTROL_HZ = "control_hz={value!r} must be a finite number > 0"
+WARN_DOUBLE_WRAP = (
+    "{env} is already wrapped by a TactileReflexWrapper: two reflexes in series would each rewrite the "
+    "gripper command; wrap the env once"
+)
 WARN_NO_CONTROL_HZ = (
-    "{env} has no `control_hz` attribute; assuming {hz} Hz for telemetry time stamps and hold durations "
+    "{env} has no `control_hz` (nor `control_dt`) attribute; assuming {hz} Hz for telemetry time stamps and hold durations "
     "(pass control_hz= to the wrapper to silence this)"
 )
 
@@ -82,7 +86,7 @@ class TactileReflexWrapper(gymnasium.ActionWrapper, gymnasium.utils.RecordConstr
             intent) or above the hold position (open intent) to count as an intent.
         stale_limit: bit-identical consecutive frame pairs tolerated before the camera is taken as
             frozen (fail-safe); ``None`` disables the check (noise-free simulated sensors).
-        control_hz: control rate; defaults to the env's ``control_hz`` attribute.
+        control_hz: control rate; defaults to the env's ``control_hz`` (or ``1 / control_dt``) attribute.
     """
 
     def __init__(
@@ -105,6 +109,12 @@ class TactileReflexWrapper(gymnasium.ActionWrapper, gymnasium.utils.RecordConstr
             control_hz=control_hz,
         )
         gymnasium.ActionWrapper.__init__(self, env)
+        inner = env
+        while isinstance(inner, gymnasium.Wrapper):
+            if isinstance(inner, TactileReflexWrapper):
+                warnings.warn(WARN_DOUBLE_WRAP.format(env=type(env.unwrapped).__name__), stacklevel=2)
+                break
+            inner = inner.env
         base = env.unwrapped
         missing = missing_contract_parts(base)
         if missing:
@@ -156,6 +166,9 @@ class TactileReflexWrapper(gymnasium.ActionWrapper, gymnasium.utils.RecordConstr
     @staticmethod
     def _resolve_control_hz(base: Any, control_hz: float | None) -> float:
         hz = control_hz if control_hz is not None else getattr(base, "control_hz", None)
+        dt = getattr(base, "control_dt", None)
+        if hz is None and isinstance(dt, (int, float)) and not isinstance(dt, bool) and dt > 0:
+            hz = 1.0 / dt
         if hz is None:
             warnings.warn(
                 WARN_NO_CONTROL_HZ.format(env=type(base).__name__, hz=DEFAULT_CONTROL_HZ), stacklevel=3
@@ -179,6 +192,7 @@ class TactileReflexWrapper(gymnasium.ActionWrapper, gymnasium.utils.RecordConstr
         self._latest_frames_error = ""
         self._latest_measured: Any = None
         self._step = 0
+        self._last_fault = ""
         self._record: dict[str, Any] = {}
         self._counters = {
             "n_steps": 0,
@@ -189,9 +203,9 @@ class TactileReflexWrapper(gymnasium.ActionWrapper, gymnasium.utils.RecordConstr
             "n_frozen_slip": 0,
             "n_faults": 0,
             "n_interventions": 0,
-            "fn_peak": _NAN,
-            "effort_min": _NAN,
-            "effort_max": _NAN,
+            "fn_peak": None,
+            "effort_min": None,
+            "effort_max": None,
         }
 
     # ------------------------------------------------------------------ gymnasium API
@@ -316,9 +330,12 @@ class TactileReflexWrapper(gymnasium.ActionWrapper, gymnasium.utils.RecordConstr
         if cmd.state == ReflexState.HOLDING:
             self._p_hold = cmd.p_hold
         position = float(cmd.position)
-        if cmd.state == ReflexState.CLOSING:
-            # the policy's stroke is the closing limit: the reflex never closes further than asked
-            position = max(position, p_cmd)
+        if cmd.state == ReflexState.CLOSING and position <= p_cmd:
+            # the policy's stroke is the closing limit: the reflex never closes further than asked.
+            # Reached without contact, the grasp ends (IDLE, pass-through) rather than letting the
+            # core's target run on below it, which a later lower p_cmd would release as a jump.
+            position = p_cmd
+            self._leave_grasp()
         return (position, float(cmd.effort)), cmd.state.name, cmd
 
     def _leave_grasp(self) -> None:
@@ -445,19 +462,24 @@ class TactileReflexWrapper(gymnasium.ActionWrapper, gymnasium.utils.RecordConstr
         frozen_slip = label == STATE_FROZEN and any(slip)
         k["n_frozen_slip"] += frozen_slip
         k["n_faults"] += bool(faults)
+        fault = "+".join(faults)
+        if fault and fault != self._last_fault:
+            logger.warning("reflex fail-safe (%s): gripper held at no more squeeze than %s", fault, sent)
+        self._last_fault = fault
         k["n_interventions"] += intervened
         proxies = _proxy_fields(reading)
-        fn_max = np.nanmax([proxies["fn_raw_l"], proxies["fn_raw_r"], k["fn_peak"], -np.inf])
-        k["fn_peak"] = float(fn_max) if np.isfinite(fn_max) else _NAN
+        fns = [v for v in (proxies["fn_raw_l"], proxies["fn_raw_r"], k["fn_peak"]) if v is not None]
+        k["fn_peak"] = max(fns) if fns else None
         grasping = label in (ReflexState.HOLDING.name, STATE_FROZEN) or (
             label == STATE_OFF and bool(proxies["dual_contact"])
         )
         if grasping:
-            k["effort_min"] = float(np.nanmin([k["effort_min"], sent[1]]))
-            k["effort_max"] = float(np.nanmax([k["effort_max"], sent[1]]))
+            e = float(sent[1])
+            k["effort_min"] = e if k["effort_min"] is None else min(k["effort_min"], e)
+            k["effort_max"] = e if k["effort_max"] is None else max(k["effort_max"], e)
 
-        def opt(v: Any) -> float:
-            return _NAN if v is None else float(v)
+        def opt(v: Any) -> float | None:
+            return None if v is None else float(v)
 
         self._record = {
             "step": self._step,
@@ -467,7 +489,7 @@ class TactileReflexWrapper(gymnasium.ActionWrapper, gymnasium.utils.RecordConstr
             "enabled": self.enabled,
             "fired": fired,
             "intervened": bool(intervened),
-            "fault": "+".join(faults),
+            "fault": fault,
             "policy_cmd": (float(policy[0]), float(policy[1])),
             "sent_cmd": (float(sent[0]), float(sent[1])),
             "measured": (float(measured[0]), float(measured[1])),
@@ -487,6 +509,11 @@ class TactileReflexWrapper(gymnasium.ActionWrapper, gymnasium.utils.RecordConstr
     def _extra_record(self) -> dict[str, Any]:
         """Hook for subclasses to add fields to ``info["reflex"]``."""
         return {}
+
+    def close(self) -> None:
+        """Close the env and stop the proxies' worker threads."""
+        self._proxies.close()
+        super().close()
 
     # ------------------------------------------------------------------ pickling
     def __getstate__(self) -> dict[str, Any]:
@@ -530,9 +557,9 @@ def _reading_fault(reading: Any) -> str:
 
 
 def _proxy_fields(reading: Any) -> dict[str, Any]:
-    """Flat per-sensor proxy values of a ``ProxyReading`` (NaN where undefined)."""
+    """Flat per-sensor proxy values of a ``ProxyReading`` (None where undefined)."""
     if reading is None:
-        nan = _NAN
+        nan = None
         return {
             "fn_raw_l": nan, "fn_raw_r": nan, "fn_ema_max": nan,
             "sy_raw_l": nan, "sy_raw_r": nan, "sy_ema_max": nan,
@@ -541,7 +568,7 @@ def _proxy_fields(reading: Any) -> dict[str, Any]:
         }  # fmt: skip
 
     def cop_y(s: Any) -> float:
-        return _NAN if s.cop is None else float(s.cop[1])
+        return None if s.cop is None else float(s.cop[1])
 
     left, right = reading.left, reading.right
     return {
@@ -553,7 +580,7 @@ def _proxy_fields(reading: Any) -> dict[str, Any]:
         "sy_ema_max": float(reading.sy_ema_max),
         "cop_y_l": cop_y(left),
         "cop_y_r": cop_y(right),
-        "cop_y_mean": _NAN if reading.cop_y_mean is None else float(reading.cop_y_mean),
+        "cop_y_mean": None if reading.cop_y_mean is None else float(reading.cop_y_mean),
         "support_l": int(left.support),
         "support_r": int(right.support),
         "contact_l": bool(left.in_contact),

@@ -25,7 +25,7 @@ ERR_FRAME_FAULT = "frame_fault={value!r}: choose one of {choices}"
 DEFAULT_PERTURBATIONS: tuple[tuple[float, float, float], ...] = (
     (3.0, 4.0, 0.5),  # pull downward (N)
     (5.0, 5.5, -0.4),  # press from below: the load drops
-    (6.0, 6.5, 0.3),  # push
+    (6.0, 6.5, 0.8),  # push
 )
 """(t_start, t_end, extra downward load N) after liftoff."""
 
@@ -49,7 +49,7 @@ class SyntheticGraspEnv(gymnasium.Env):
         stiffness: float = 1.0e6,
         yield_m: float = 0.0035,
         mass_kg: float = 0.05,
-        friction: float = 0.3,
+        friction: float = 0.2,
         liftoff_s: float = 2.0,
         perturbations: tuple[tuple[float, float, float], ...] = DEFAULT_PERTURBATIONS,
         noise_std: float = 2.0,

@@ -166,11 +166,12 @@ class PiperEnv(gymnasium.Env):
             return
         log.info("PiperEnv: connecting (CAN %s, cameras %s / %s)", self.link.channel,
                  self.cameras.left.spec, self.cameras.right.spec)
-        self.link.connect()
+        # cameras first: a missing camera is found before anything on the arm is touched
+        self.cameras.start()
         try:
-            self.cameras.start()
+            self.link.connect()
         except Exception:
-            self.link.disconnect()
+            self.cameras.stop()
             raise
         self._connected = True
 
@@ -196,7 +197,7 @@ class PiperEnv(gymnasium.Env):
         if self._connected:
             try:
                 if getattr(self.link, "connected", True):
-                    self.link.safe_hold("env closed")
+                    self.link.safe_hold("env closed", fault=False)
             except Exception:  # noqa: BLE001
                 log.exception("PiperEnv.close: safe hold failed")
             for name, fn in (("CAN link", self.link.disconnect), ("cameras", self.cameras.stop)):

@@ -76,13 +76,16 @@ def ablation_metrics(series: Mapping[str, np.ndarray], last_info: Mapping[str, A
     }
 
 
-def _hold_policy(params: ReflexParams):
-    """The arm stays where the episode put it; the gripper intent is "grasp at e_init"."""
+def hold_policy(env, params: ReflexParams):
+    """The arm stays put (the env's ``home_arm_action()``, else the reset pose); the gripper intent
+    is "close, nominal effort e_init", which the reflex wrapper turns into CLOSING then HOLDING."""
     state: dict[str, np.ndarray] = {}
+    home = getattr(env.unwrapped, "home_arm_action", None)
 
     def policy(obs, info):
         if "q" not in state:
-            state["q"] = np.asarray(obs["arm_qpos"], dtype=np.float32).copy()
+            q = home() if callable(home) else obs["arm_qpos"]
+            state["q"] = np.asarray(q, dtype=np.float32).copy()
         return np.concatenate([state["q"], np.array([0.0, params.e_init], np.float32)])
 
     return policy
@@ -97,14 +100,14 @@ def run_ablation_trial(spec: TrialSpec) -> TrialResult:
     env = wrap_env(make_env(spec.options.get("env_id", ENV_ID), cup=spec.cup, **env_kwargs), spec.condition, params)
     video = None
     if spec.video_path:
-        video = VideoRecorder(spec.video_path, fps=env.unwrapped.control_hz if hasattr(env.unwrapped, "control_hz")
-                              else 12.0, stride=int(spec.options.get("video_stride", 1)),
+        hz = float(getattr(env.unwrapped, "control_hz", 1.0 / getattr(env.unwrapped, "control_dt", 1.0 / 12.0)))
+        video = VideoRecorder(spec.video_path, fps=hz, stride=int(spec.options.get("video_stride", 1)),
                               fmt=spec.options.get("video_format", "auto"))
     t0 = time.perf_counter()
     try:
         series, last = run_episode(
             env,
-            _hold_policy(params),
+            hold_policy(env, params),
             seed=spec.seed,
             max_steps=int(spec.options.get("max_steps", DEFAULT_MAX_STEPS)),
             video=video,

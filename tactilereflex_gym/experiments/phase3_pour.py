@@ -69,16 +69,28 @@ def execution_mask(series: Mapping[str, np.ndarray], hold_s: float = HOLD_S) -> 
     return series["t"] >= t_hold + hold_s - 1e-9
 
 
+def min_poured_ml() -> float:
+    """The env's own threshold for "water entered the target" (ml)."""
+    from tactilereflex_gym.envs.sim_base import MIN_POURED_ML
+
+    return float(MIN_POURED_ML)
+
+
 def pour_metrics(
-    series: Mapping[str, np.ndarray], last_info: Mapping[str, Any], params: ReflexParams, hold_s: float = HOLD_S
+    series: Mapping[str, np.ndarray],
+    last_info: Mapping[str, Any],
+    params: ReflexParams,
+    hold_s: float = HOLD_S,
+    min_poured: float | None = None,
 ) -> dict[str, Any]:
     """Per-trial metrics of the paper's Phase 3 (pure function of the recorded series).
 
-    ``success``: water entered the target (``water_poured_ml`` > 0 at the end) with no drop and no
-    irreversible deformation. ``slip_pct``: execution frames where a sensor in contact has raw
+    ``success``: water entered the target (``water_poured_ml`` >= the env's ``MIN_POURED_ML`` at the
+    end) with no drop and no irreversible deformation at any step. ``slip_pct``: execution frames where a sensor in contact has raw
     S_y >= theta_s. ``fn_min_weaker``: the minimum raw F_n of the sensor with the lower mean F_n.
     ``drift_max_deg``: the largest |drift angle| of the cup in the grip (privileged).
     """
+    min_poured = min_poured_ml() if min_poured is None else float(min_poured)
     ex = execution_mask(series, hold_s)
     dropped = ever(series["dropped"]) or bool(last_info.get("dropped", False))
     deformed = ever(series["deformed"]) or bool(last_info.get("deformed", False))
@@ -97,7 +109,7 @@ def pour_metrics(
         fn_min_weaker, weaker_side = math.nan, ""
     drift = np.abs(series["drift_angle_deg"])
     return {
-        "success": bool(poured > 0.0 and not dropped and not deformed and not unstable and n_ex > 0),
+        "success": bool(poured >= min_poured and not dropped and not deformed and not unstable and n_ex > 0),
         "water_poured_ml": poured,
         "water_spilled_ml": float(last_info.get("water_spilled_ml", math.nan)),
         "dropped": dropped,
@@ -121,23 +133,46 @@ def pour_metrics(
     }
 
 
-def run_pour_trial(spec: TrialSpec) -> TrialResult:
-    """One seeded pour under ``spec.condition`` at ``spec.volume_ml`` (worker entry point)."""
+def demo_policy(demo: Any, control_hz: float):
+    """Replay of the env's demonstration: the dict of ``PourEnv.demo_trajectory()`` (sampled at the
+    control rate: ``q``, ``stroke``, ``effort``) or a :class:`policies.trajectory.JointTrajectory`.
+    After the end the last sample is held. Returns ``(policy, n_steps)``."""
+    if isinstance(demo, Mapping):
+        q = np.asarray(demo["q"], np.float32)
+        grip = np.stack([np.asarray(demo["stroke"], np.float32), np.asarray(demo["effort"], np.float32)], 1)
+        actions = np.concatenate([q, grip], axis=1)
+        step = {"k": 0}
+
+        def policy(obs, info):
+            a = actions[min(step["k"], len(actions) - 1)]
+            step["k"] += 1
+            return a.copy()
+
+        return policy, len(actions)
     from policies.trajectory import TrajectoryPolicy
 
+    replay = TrajectoryPolicy(demo, control_hz=control_hz)
+    return (lambda obs, info: replay.act(obs, info)), replay.n_steps
+
+
+def run_pour_trial(spec: TrialSpec) -> TrialResult:
+    """One seeded pour under ``spec.condition`` at ``spec.volume_ml`` (worker entry point)."""
     params = ReflexParams.load(spec.params_path)
     env_kwargs = dict(spec.options.get("env_kwargs", {}))
     if spec.video_path:
         env_kwargs.setdefault("render_mode", "rgb_array")
-    base = make_env(spec.options.get("env_id", ENV_ID), cup=spec.cup, volume_ml=spec.volume_ml, **env_kwargs)
+    env_id = spec.options.get("env_id", ENV_ID)
+    if spec.options.get("speed", 1.0) != 1.0:
+        env_kwargs.setdefault("speed", float(spec.options["speed"]))
+    base = make_env(env_id, cup=spec.cup, volume_ml=spec.volume_ml, **env_kwargs)
     hold_s = float(spec.options.get("hold_s", HOLD_S))
     env = wrap_env(base, spec.condition, params, hold_s=hold_s)
     raw = env.unwrapped
     if not callable(getattr(raw, "demo_trajectory", None)):
         raise ValueError(ERR_NO_TRAJECTORY.format(env=type(raw).__name__))
-    hz = float(getattr(raw, "control_hz", 12.0))
-    policy = TrajectoryPolicy(raw.demo_trajectory(), control_hz=hz, speed=float(spec.options.get("speed", 1.0)))
-    max_steps = int(spec.options.get("max_steps", policy.n_steps + int(SETTLE_S * hz)))
+    hz = float(getattr(raw, "control_hz", 1.0 / getattr(raw, "control_dt", 1.0 / 12.0)))
+    policy, n_steps = demo_policy(raw.demo_trajectory(), hz)
+    max_steps = int(spec.options.get("max_steps", n_steps + int(SETTLE_S * hz)))
     video = None
     if spec.video_path:
         video = VideoRecorder(spec.video_path, fps=hz, stride=int(spec.options.get("video_stride", 1)),
@@ -146,7 +181,7 @@ def run_pour_trial(spec: TrialSpec) -> TrialResult:
     try:
         series, last = run_episode(
             env,
-            lambda obs, info: policy.act(obs, info),
+            policy,
             seed=spec.seed,
             max_steps=max_steps,
             video=video,

@@ -6,6 +6,7 @@ Shared by Phase 2 (GraspPerturb-v0 under configs A-D) and Phase 3 (Pour-v0, froz
 from __future__ import annotations
 
 import importlib
+import logging
 import math
 from collections.abc import Callable, Mapping
 from typing import Any
@@ -15,6 +16,8 @@ import numpy as np
 from tactilereflex_gym.experiments.episode import STATE_CODES, EpisodeRecorder
 from tactilereflex_gym.experiments.video import VideoRecorder
 from tactilereflex_gym.reflex.params import ReflexParams
+
+logger = logging.getLogger(__name__)
 
 ERR_ENV_ID = "cannot build env {env_id!r}: {reason}"
 ERR_MAX_STEPS = "max_steps must be a positive integer, got {max_steps!r}"
@@ -62,6 +65,52 @@ def _set_single_thread() -> None:
     cv2.setNumThreads(1)
 
 
+class SceneCamera:
+    """Scene-camera frames for the videos.
+
+    Renders the env's MuJoCo world directly (``env.unwrapped.world``, camera ``"scene"``) at a
+    small size, so the env need not be built with ``render_mode``; falls back to ``env.render()``.
+    Returns None (and the video shows the tactile images only) when neither works, e.g. no GL.
+    """
+
+    def __init__(self, env, height: int = 240, width: int = 320, camera: str = "scene") -> None:
+        self.env = env
+        self.camera = camera
+        self._renderer = None
+        self._failed = False
+        world = getattr(env.unwrapped, "world", None)
+        if world is not None and hasattr(world, "model"):
+            try:
+                import mujoco
+
+                self._renderer = mujoco.Renderer(world.model, height, width)
+            except Exception as exc:  # noqa: BLE001 - no GL context: tactile-only video
+                logger.info("scene renderer unavailable: %r", exc)
+                self._renderer = None
+
+    def frame(self) -> np.ndarray | None:
+        if self._renderer is not None:
+            world = self.env.unwrapped.world
+            try:
+                self._renderer.update_scene(world.data, camera=self.camera)
+            except Exception:  # noqa: BLE001 - unknown camera name: the free camera instead
+                self._renderer.update_scene(world.data)
+            return self._renderer.render()
+        if self._failed or getattr(self.env, "render_mode", None) != "rgb_array":
+            return None
+        try:
+            return self.env.render()
+        except Exception as exc:  # noqa: BLE001 - a broken render must not kill the trial
+            logger.info("env.render() failed: %r", exc)
+            self._failed = True
+            return None
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+
 def run_episode(
     env,
     policy: Policy,
@@ -69,29 +118,38 @@ def run_episode(
     max_steps: int,
     video: VideoRecorder | None = None,
     caption: Callable[[Mapping[str, float]], str] | None = None,
-    stop: Callable[[Mapping[str, Any]], bool] | None = None,
+    run_through_deformation: bool = True,
 ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
-    """Step ``policy`` from ``env.reset(seed=seed)`` until termination, truncation, ``stop(info)``
-    or ``max_steps``. Returns the recorded series and the last ``info``."""
+    """Step ``policy`` from ``env.reset(seed=seed)`` until truncation or ``max_steps``.
+
+    A termination caused only by irreversible deformation does not stop the trial when
+    ``run_through_deformation`` (the paper's protocol runs to its end and records deformation as
+    an outcome; the physics stays valid); a drop or unstable physics ends it. Returns the recorded
+    series and the last ``info``.
+    """
     if not isinstance(max_steps, int) or max_steps < 1:
         raise ValueError(ERR_MAX_STEPS.format(max_steps=max_steps))
     _set_single_thread()
     obs, info = env.reset(seed=int(seed))
     rec = EpisodeRecorder()
-    for _ in range(max_steps):
-        action = policy(obs, info)
-        obs, _reward, terminated, truncated, info = env.step(action)
-        row = rec.record(info, action)
-        if video is not None:
-            scene = None
-            try:
-                scene = env.render()
-            except Exception:  # noqa: BLE001 - a missing GL context must not kill the trial
-                scene = None
-            left, right = env.unwrapped.tactile_frames()
-            video.add(scene, left, right, caption(row) if caption else "")
-        if terminated or truncated or (stop is not None and stop(info)):
-            break
+    camera = SceneCamera(env) if video is not None else None
+    try:
+        for _ in range(max_steps):
+            action = policy(obs, info)
+            obs, _reward, terminated, truncated, info = env.step(action)
+            row = rec.record(info, action)
+            if video is not None:
+                left, right = env.unwrapped.tactile_frames()
+                video.add(camera.frame(), left, right, caption(row) if caption else "")
+            if truncated:
+                break
+            if terminated:
+                fatal = bool(info.get("dropped")) or bool(info.get("physics_unstable"))
+                if fatal or not (run_through_deformation and info.get("deformed")):
+                    break
+    finally:
+        if camera is not None:
+            camera.close()
     return rec.arrays(), dict(info)
 
 

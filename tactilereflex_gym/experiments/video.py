@@ -51,15 +51,20 @@ def compose_frame(
     caption: str = "",
     height: int = 240,
 ) -> np.ndarray:
-    """One RGB frame: ``[scene | left tactile | right tactile]`` at a common height, caption on top."""
-    panels = []
-    if scene is not None:
-        panels.append(_fit_height(_to_rgb(scene, "scene"), height))
-    for name, img in (("left tactile", left), ("right tactile", right)):
-        panel = _fit_height(_to_rgb(img, name), height)
-        cv2.putText(panel, name.split()[0], (6, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (255, 255, 0), 1, cv2.LINE_AA)
-        panels.append(panel)
-    frame = np.concatenate(panels, axis=1)
+    """One RGB frame: the scene at ``height`` beside the left tactile image stacked over the right
+    one (each ``height / 2`` high), caption bar on top. Without a scene: left | right at ``height``."""
+    tact_h = height // 2 if scene is not None else height
+    tactile = []
+    for name, img in (("left", left), ("right", right)):
+        panel = _fit_height(_to_rgb(img, f"{name} tactile"), tact_h).copy()
+        cv2.putText(panel, name, (4, 14), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (255, 255, 0), 1, cv2.LINE_AA)
+        tactile.append(panel)
+    if scene is None:
+        frame = np.concatenate(tactile, axis=1)
+    else:
+        stack = np.concatenate(tactile, axis=0)
+        scene_p = _fit_height(_to_rgb(scene, "scene"), stack.shape[0])
+        frame = np.concatenate([scene_p, stack], axis=1)
     if caption:
         bar = np.zeros((22, frame.shape[1], 3), np.uint8)
         cv2.putText(bar, caption, (6, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (255, 255, 255), 1, cv2.LINE_AA)

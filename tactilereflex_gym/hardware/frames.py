@@ -73,6 +73,8 @@ class FrameSource:
         self._seq = 0
         self._fault: dict = {}
         self.n_frames = 0
+        self.max_gap = 0.0
+        """Longest time between two frames so far (s), for diagnostics."""
 
     # ---------------------------------------------------------------- lifecycle
     def start(self, first_frame_timeout: float = 2.0) -> FrameSource:
@@ -122,7 +124,8 @@ class FrameSource:
         f = self._latest
         if f is None:
             return FrameHealth(self.name, np.inf, np.inf, None)
-        return FrameHealth(self.name, now - f.t, now - self._last_change, self._garbage)
+        # frozen = identical frames keep arriving; a stream that delivers nothing is caught by the age
+        return FrameHealth(self.name, now - f.t, f.t - self._last_change, self._garbage)
 
     # ---------------------------------------------------------------- fault injection (tests, dry runs)
     def inject_fault(self, stop: bool = False, freeze: bool = False, garbage: str | None = None) -> None:
@@ -183,6 +186,8 @@ class FrameSource:
                 if prev is None or prev.image.shape != img.shape or not np.array_equal(prev.image, img):
                     self._last_change = now
                 self._garbage = self._classify(img)
+                if prev is not None:
+                    self.max_gap = max(self.max_gap, now - prev.t)
                 self._seq += 1
                 self._latest = Frame(img, now, self._seq)
                 self.n_frames += 1

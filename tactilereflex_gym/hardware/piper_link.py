@@ -195,8 +195,9 @@ class PiperLink:
             self.send_joints(q_home)
             self.send_gripper(stroke, effort)
             time.sleep(0.02)
-            err = float(np.max(np.abs(self.feedback().q - np.asarray(q_home))))
-            if err < tol:
+            fb = self.feedback()
+            err = float(np.max(np.abs(fb.q - np.asarray(q_home))))
+            if err < tol and abs(fb.stroke - stroke) < 1e-3:
                 return
             if time.monotonic() > deadline:
                 raise RuntimeError(ERR_HOME_TIMEOUT.format(timeout=timeout, err=err))
@@ -236,7 +237,7 @@ class PiperLink:
             sdk.GripperCtrl(stroke_to_sdk(stroke), effort_to_sdk(effort), P.GRIPPER_CODE_ENABLE, 0)
             self.stroke_cmd, self.effort_cmd = float(stroke), float(effort)
 
-    def safe_hold(self, reason: str) -> tuple[float, float]:
+    def safe_hold(self, reason: str, fault: bool = True) -> tuple[float, float]:
         """Latch: refuse further motion, hold the gripper where it is without raising effort.
 
         Joint targets are not re-sent (the arm stays at its last target). The gripper is told to
@@ -258,8 +259,8 @@ class PiperLink:
                     log.exception("could not send the safe-hold gripper command")
             self.stroke_cmd, self.effort_cmd = stroke, effort
             if first:
-                log.warning("Piper on %s in safe hold: %s (gripper %.4f m at effort %d)",
-                            self.channel, reason, stroke, effort_to_sdk(effort))
+                log.log(logging.WARNING if fault else logging.INFO, "Piper on %s in safe hold: %s (gripper %.4f m "
+                        "at effort %d)", self.channel, reason, stroke, effort_to_sdk(effort))
             return stroke, effort
 
     @property

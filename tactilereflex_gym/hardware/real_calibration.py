@@ -22,14 +22,14 @@ import logging
 import time
 import uuid
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import Any, Protocol
 
 import numpy as np
 
-from tactilereflex_gym.reflex import ReflexParams, TactileProxies
-from tactilereflex_gym.reflex.calibration import CalibrationRecording, estimate_noise_floor
+from tactilereflex_gym.reflex import ReflexParams
+from tactilereflex_gym.reflex.calibration import CalibrationRecording
 
 log = logging.getLogger(__name__)
 
@@ -41,6 +41,7 @@ ERR_CONTACT_LOST = (
     "{what}: a sensor saw no contact in {frac:.0%} of the static-hold frames (support below n_min={n_min}); "
     "re-seat the object so that both gels touch it, then calibrate again"
 )
+ERR_WATCHDOG = "calibration stopped by the watchdog: {reason}; fix the cause and calibrate again"
 STEPS = ("no_contact", "place_object", "remove_support", "replace_support", "press", "end_press", "done")
 
 
@@ -75,30 +76,30 @@ class ProtocolConfig:
     readout_every_s: float = 0.5
 
 
-class _Recorder:
-    def __init__(self, env, proxies: TactileProxies, say: Callable[[str], None], hold: Callable[[], np.ndarray],
-                 readout_every_s: float = 0.5):
-        self.env, self.proxies, self.say, self.hold = env, proxies, say, hold
-        self.readout_every_s = readout_every_s
-        self.readings, self.events, self.slip, self.episode = [], [], [], []
-        self.ep = 0
+class _Session:
+    """Steps the env at its control rate and feeds every frame pair into the Phase 1 recorder."""
 
-    def step(self, action: np.ndarray, event: str, slip: bool = False):
-        _, _, terminated, truncated, info = self.env.step(action)
+    def __init__(self, env, recorder, say: Callable[[str], None], hold: Callable[[], np.ndarray],
+                 readout_every_s: float = 0.5):
+        self.env, self.rec, self.say, self.hold = env, recorder, say, hold
+        self.readout_every_s = readout_every_s
+        self.episode = 0
+
+    def frames(self) -> tuple[np.ndarray, np.ndarray]:
+        _, _, terminated, _, info = self.env.step(self.hold())
         if terminated:
-            raise RuntimeError(f"calibration stopped by the watchdog: {info['reason']}")
-        reading = self.proxies.update(*self.env.tactile_frames())
-        self.readings.append(reading)
-        self.events.append(event)
-        self.slip.append(bool(slip))
-        self.episode.append(self.ep)
-        return reading, info
+            raise RuntimeError(ERR_WATCHDOG.format(reason=info["reason"]))
+        left, right = self.env.tactile_frames()
+        return left.copy(), right.copy()
+
+    def step(self, event: str, slip: bool = False):
+        return self.rec.add(*self.frames(), event, slip, self.episode)
 
     def run(self, seconds: float, event: str, label: str, slip_until: float = 0.0) -> None:
         t0 = time.monotonic()
         next_print = t0
         while (now := time.monotonic()) - t0 < seconds:
-            r, _ = self.step(self.hold(), event, slip=(now - t0) < slip_until)
+            r = self.step(event, slip=(now - t0) < slip_until)
             if now >= next_print:
                 next_print += max(0.05, self.readout_every_s)
                 self.say(f"  [{label}] {now - t0:5.1f}/{seconds:.0f} s  Fn L/R {r.left.fn_raw:7.3f}/{r.right.fn_raw:7.3f}"
@@ -109,6 +110,8 @@ class _Recorder:
 def record_protocol(env, base: ReflexParams, prompter: Prompter, cfg: ProtocolConfig | None = None,
                     say: Callable[[str], None] = print) -> CalibrationRecording:
     """Guide the protocol on a reset :class:`PiperEnv` and return the labelled recording."""
+    from tactilereflex_gym.experiments.phase1_calibration import ProtocolRecorder
+
     cfg = cfg or ProtocolConfig()
     effort = float(cfg.effort if cfg.effort is not None else base.e_init)
     home = env.home_qpos
@@ -117,122 +120,102 @@ def record_protocol(env, base: ReflexParams, prompter: Prompter, cfg: ProtocolCo
     def hold() -> np.ndarray:
         return np.concatenate([home, [grip["stroke"], grip["effort"]]]).astype(np.float32)
 
-    # 1. noise floor, gripper open, nothing touching
-    prompter.ask("no_contact", "Calibration step 1/5: the gripper is open. Make sure NOTHING touches either gel "
-                 "(no object, no fingers), keep the lighting as it will be during use.")
-    say(f"recording {cfg.noise_s:.0f} s of no-contact frames ...")
-    noise_l, noise_r = [], []
-    t0 = time.monotonic()
-    while time.monotonic() - t0 < cfg.noise_s:
-        env.step(hold())
-        left, right = env.tactile_frames()
-        noise_l.append(left.copy())
-        noise_r.append(right.copy())
-    ref_l, ref_r = noise_l[0], noise_r[0]
-    floors = [estimate_noise_floor(noise_l[1:], ref_l, base), estimate_noise_floor(noise_r[1:], ref_r, base)]
-    tau, n_min = max(f.tau for f in floors), max(f.n_min for f in floors)
-    params = base.replace(tau=tau, n_min=n_min)
-    say(f"noise floor: tau = {tau:g} grey levels, n_min = {n_min} px (P{floors[0].percentile:g} over "
-        f"{sum(f.n_frames for f in floors)} frames)")
-    proxies = TactileProxies(params)
-    proxies.set_reference(ref_l, ref_r)
-    rec = _Recorder(env, proxies, say, hold, cfg.readout_every_s)
-    for left, right in zip(noise_l[1:], noise_r[1:], strict=True):
-        rec.readings.append(proxies.update(left, right))
-        rec.events.append("none")
-        rec.slip.append(False)
-        rec.episode.append(0)
+    rec = ProtocolRecorder(base)
+    sess = _Session(env, rec, say, hold, cfg.readout_every_s)
+    try:
+        # 1. noise floor, gripper open, nothing touching: first half -> tau / n_min, second half
+        #    recorded as no-contact frames (the noise side of the f_stop rule)
+        prompter.ask("no_contact", "Calibration step 1/5: the gripper is open. Make sure NOTHING touches either "
+                     "gel (no object, no fingers); keep the lighting as it will be during use.")
+        say(f"recording {cfg.noise_s:.0f} s of no-contact frames ...")
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < cfg.noise_s / 2:
+            rec.add_noise_frame(*sess.frames())
+        params = rec.start()
+        say(f"noise floor: tau = {params.tau:g} grey levels, n_min = {params.n_min} px "
+            f"(P{rec.noise[0].percentile:g} over {sum(nf.n_frames for nf in rec.noise)} frames)")
+        sess.run(cfg.noise_s / 2, "none", "no contact")
 
-    # 2. closing onto the object on its support
-    prompter.ask("place_object", "Step 2/5: place the object ON ITS SUPPORT between the fingers, centred on both "
-                 f"gels. The gripper will then close slowly at effort {effort:.0f} and hold.")
-    rec.ep += 1
-    stroke = float(env.gripper_state()[0])
-    t0 = time.monotonic()
-    while True:
-        stroke = max(stroke - base.close_step, env.stroke_range[0])
-        grip.update(stroke=stroke, effort=effort)
-        rec.step(hold(), "closing")
-        _, measured_e = env.gripper_state()
-        if measured_e >= 0.8 * effort:
-            break
-        if time.monotonic() - t0 > cfg.close_timeout_s:
-            raise RuntimeError(ERR_NO_STALL.format(timeout=cfg.close_timeout_s, effort=measured_e, cmd=effort,
-                                                   stroke=env.stroke_range[1] * 1000))
-    grip["stroke"] = float(env.gripper_state()[0])
-    say(f"holding at {grip['stroke'] * 1000:.1f} mm, effort {effort:.0f}")
+        # 2. closing onto the object on its support
+        prompter.ask("place_object", "Step 2/5: place the object ON ITS SUPPORT between the fingers, centred on "
+                     f"both gels. The gripper will then close slowly at effort {effort:.0f} and hold.")
+        sess.episode += 1
+        stroke = float(env.gripper_state()[0])
+        t0 = time.monotonic()
+        while True:
+            stroke = max(stroke - base.close_step, env.stroke_range[0])
+            grip.update(stroke=stroke, effort=effort)
+            sess.step("closing")
+            measured_e = env.gripper_state()[1]
+            if measured_e >= 0.8 * effort:
+                break
+            if time.monotonic() - t0 > cfg.close_timeout_s:
+                raise RuntimeError(ERR_NO_STALL.format(timeout=cfg.close_timeout_s, effort=measured_e, cmd=effort,
+                                                       stroke=env.stroke_range[1] * 1000))
+        grip["stroke"] = float(env.gripper_state()[0])
+        say(f"holding at {grip['stroke'] * 1000:.1f} mm, effort {effort:.0f}")
 
-    # 3. static hold
-    say(f"Step 3/5: static hold for {cfg.static_s:.0f} s: do not touch the robot or the object.")
-    rec.run(cfg.static_s, "static", "static hold")
-    static_support = np.array([(r.left.support, r.right.support) for r, e in zip(rec.readings, rec.events, strict=True)
-                               if e == "static"])
-    lost = float(np.mean((static_support < n_min).any(axis=1))) if len(static_support) else 1.0
-    if lost > 0.5:
-        raise RuntimeError(ERR_CONTACT_LOST.format(what="static hold", frac=lost, n_min=n_min))
+        # 3. static hold
+        say(f"Step 3/5: static hold for {cfg.static_s:.0f} s: do not touch the robot or the object.")
+        n0 = len(rec)
+        sess.run(cfg.static_s, "static", "static hold")
+        support = rec.recording().support[n0:]
+        lost = float(np.mean((support < params.n_min).any(axis=1))) if len(support) else 1.0
+        if lost > 0.5:
+            raise RuntimeError(ERR_CONTACT_LOST.format(what="static hold", frac=lost, n_min=params.n_min))
 
-    # 4. unloads (liftoff): slip events
-    for k in range(cfg.unloads):
-        prompter.ask("remove_support", f"Step 4/5 (unload {k + 1}/{cfg.unloads}): REMOVE the support now, in one "
-                     "quick move, then keep your hands off (catch the object if it slides out).")
-        rec.ep += 1
-        rec.run(cfg.unload_window_s, "liftoff", f"unload {k + 1}", slip_until=cfg.slip_window_s)
-        prompter.ask("replace_support", "Put the support back under the object (touching it, not lifting it).")
-        rec.ep += 1
-        rec.run(min(1.0, cfg.unload_window_s), "static", "re-settle")
+        # 4. unloads (liftoff): slip events
+        for k in range(cfg.unloads):
+            prompter.ask("remove_support", f"Step 4/5 (unload {k + 1}/{cfg.unloads}): REMOVE the support now, in "
+                         "one quick move, then keep your hands off (catch the object if it slides out).")
+            sess.episode += 1
+            sess.run(cfg.unload_window_s, "liftoff", f"unload {k + 1}", slip_until=cfg.slip_window_s)
+            prompter.ask("replace_support", "Put the support back under the object (touching it, not lifting it).")
+            sess.episode += 1
+            # putting the support back is itself a load change: not part of the static-hold statistics
+            sess.run(min(1.0, cfg.unload_window_s), "settle", "re-settle")
 
-    # 5. presses (load decreases): CoP release events
-    for k in range(cfg.presses):
-        prompter.ask("remove_support", f"Step 5/5 (press {k + 1}/{cfg.presses}): remove the support so that the "
-                     "grip carries the object.")
-        rec.ep += 1
-        rec.run(1.0, "liftoff", "carry")
-        prompter.ask("press", "PRESS the object gently upwards from below and keep pressing.")
-        rec.run(cfg.press_window_s, "release", f"press {k + 1}")
-        prompter.ask("end_press", "Let go of the object and put the support back under it.")
-        rec.run(0.5, "static", "re-settle")
+        # 5. presses (load decreases): CoP release events
+        for k in range(cfg.presses):
+            prompter.ask("remove_support", f"Step 5/5 (press {k + 1}/{cfg.presses}): remove the support so that "
+                         "the grip carries the object.")
+            sess.episode += 1
+            sess.run(1.0, "liftoff", "carry")
+            prompter.ask("press", "PRESS the object gently upwards from below and keep pressing.")
+            sess.run(cfg.press_window_s, "release", f"press {k + 1}")
+            prompter.ask("end_press", "Let go of the object and put the support back under it.")
+            sess.run(0.5, "settle", "re-settle")
 
-    prompter.ask("done", "Recording done. Hold the object: the gripper will open.")
-    grip.update(stroke=env.stroke_range[1], effort=0.0)
-    for _ in range(int(env.control_hz)):
-        env.step(hold())
-    return CalibrationRecording.from_readings(rec.readings, rec.events, rec.slip, params, episode=rec.episode,
-                                              noise=floors)
+        prompter.ask("done", "Recording done. Hold the object: the gripper will open.")
+        grip.update(stroke=env.stroke_range[1], effort=0.0)
+        for _ in range(int(env.control_hz)):
+            env.step(hold())
+        return rec.recording()
+    finally:
+        rec.close()
 
 
-def write_calibration(recording: CalibrationRecording, base: ReflexParams, out: Path,
+def write_calibration(recording: CalibrationRecording, base: ReflexParams, out: Path, meta: dict | None = None,
                       say: Callable[[str], None] = print) -> dict:
     """Thresholds and report from ``recording`` with the Phase 1 writer (same code as the simulated runs)."""
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    recording.save(out / "recording.npz")
-    try:
-        from tactilereflex_gym.experiments.phase1_calibration import calibrate_and_write
-    except ImportError:  # the Phase 1 module is not in this build: same core code, without its extras
-        from tactilereflex_gym.reflex.calibration import calibrate_thresholds
+    from tactilereflex_gym.experiments.phase1_calibration import calibrate_and_write
 
-        result = calibrate_thresholds(recording, base=base)
-        paths = result.write(out)
-    else:
-        paths = calibrate_and_write(recording, base=base, out=out)
-    say(f"calibration written to {out}: " + ", ".join(str(p) for p in (paths or {}).values()))
+    result, paths = calibrate_and_write(recording, out, cup=None, base=base, meta=meta)
+    v = result.heldout
+    say(f"calibration written to {out}: {', '.join(str(p) for p in paths.values())}")
+    say(f"theta_s = {result.params.theta_s:.4g}: held-out TPR {v.tpr}, FPR {v.fpr} "
+        f"({v.n_events} slip events, {v.n_frames} non-slip frames)")
     return paths
 
 
 def add_real_calibration_args(p: argparse.ArgumentParser) -> None:
-    """Options of ``calibrate --real`` (for cli/calibrate.py)."""
-    g = p.add_argument_group("real robot (--real)")
-    g.add_argument("--can", default="can0", help="CAN interface (default can0)")
-    g.add_argument("--left-camera", default="0", help="left tactile camera: index, /dev/videoN or video file")
-    g.add_argument("--right-camera", default="1", help="right tactile camera")
-    g.add_argument("--tactile-size", type=int, nargs=2, default=(480, 640), metavar=("H", "W"))
-    g.add_argument("--static-s", type=float, default=120.0, help="static hold duration (s)")
-    g.add_argument("--unloads", type=int, default=3, help="support removals (slip events)")
-    g.add_argument("--presses", type=int, default=2, help="presses from below (load decreases)")
-    g.add_argument("--effort", type=float, default=None, help="holding effort (counts; default e_init)")
-    g.add_argument("--base-params", default=None, help="preset or parameters file for everything not calibrated")
-    g.add_argument("--dry-run", action="store_true",
-                   help="run the protocol against the simulated Piper with scripted prompts (no hardware)")
+    """Options of ``calibrate --real`` that cli/calibrate.py does not define itself."""
+    p.add_argument("--dry-run", action="store_true",
+                   help="with --real: run the protocol against the simulated Piper with scripted prompts")
+    p.add_argument("--unloads", type=int, default=None, help="with --real: support removals (default --episodes)")
+    p.add_argument("--presses", type=int, default=None, help="with --real: presses from below (default 2)")
+    p.add_argument("--effort", type=float, default=None, help="with --real: holding effort (default e_init)")
+    p.add_argument("--base-params", default=None, help="with --real: preset or file for what is not calibrated")
 
 
 def _arg(args: Any, name: str, default: Any) -> Any:
@@ -240,31 +223,69 @@ def _arg(args: Any, name: str, default: Any) -> Any:
     return default if value is None else value
 
 
+def _config_from_args(args: Any) -> ProtocolConfig:
+    """ProtocolConfig from our option names, or from cli/calibrate.py's (--episodes x --static-hold-s)."""
+    values = {f.name: getattr(args, f.name) for f in fields(ProtocolConfig) if getattr(args, f.name, None) is not None}
+    episodes = getattr(args, "episodes", None)
+    if "static_s" not in values and getattr(args, "static_hold_s", None) is not None:
+        # the simulated protocol holds static_hold_s per trial; here one hold as long as all trials
+        values["static_s"] = float(args.static_hold_s) * max(1, int(episodes or 1))
+    if "unloads" not in values and episodes is not None:
+        values["unloads"] = int(episodes)
+    return ProtocolConfig(**values)
+
+
+def _cameras_from_args(args: Any) -> tuple:
+    cams = getattr(args, "cameras", None)
+    if cams:
+        return tuple(cams)
+    return _arg(args, "left_camera", "0"), _arg(args, "right_camera", "1")
+
+
+def _size_from_args(args: Any) -> tuple[int, int]:
+    if getattr(args, "tactile_size", None) is not None:
+        return tuple(int(v) for v in args.tactile_size)
+    if getattr(args, "resolution", None) is not None:
+        w, h = args.resolution  # calibrate's --resolution is W x H
+        return int(h), int(w)
+    return 480, 640
+
+
 def run_real_calibration(args: argparse.Namespace, prompter: Prompter | None = None,
-                         say: Callable[[str], None] = print) -> int:
-    """Entry point of ``tactilereflex calibrate --real``; returns the exit code."""
+                         say: Callable[[str], None] = print, watchdog=None) -> int:
+    """Entry point of ``tactilereflex calibrate --real``; returns the exit code.
+
+    ``prompter`` replaces the console prompts; ``watchdog`` (a WatchdogConfig) the default limits.
+    """
     from tactilereflex_gym.envs.piper_env import PiperEnv
 
     out = Path(_arg(args, "out", "results/calibration_real"))
     base = ReflexParams.resolve(_arg(args, "base_params", None) or ReflexParams())
-    cfg = ProtocolConfig(static_s=float(_arg(args, "static_s", 120.0)), unloads=int(_arg(args, "unloads", 3)),
-                         presses=int(_arg(args, "presses", 2)), effort=getattr(args, "effort", None))
-    size = tuple(_arg(args, "tactile_size", (480, 640)))
+    if getattr(args, "flow_backend", None):
+        base = base.replace(flow_backend=args.flow_backend)
+    cfg = _config_from_args(args)
+    size = _size_from_args(args)
+    hz = float(_arg(args, "control_hz", 12.0))
     node = None
     if getattr(args, "dry_run", False):
-        env, node, scene = _dry_run_env(size, float(_arg(args, "control_hz", 12.0)))
+        env, node, scene = _dry_run_env(size, hz, watchdog)
         prompter = prompter or ScenePrompter(scene, say)
-        cfg.effort = cfg.effort if cfg.effort is not None else 1500.0
+        cfg.effort = cfg.effort if cfg.effort is not None else 1800.0  # the toy object slides out below ~1650
     else:
-        env = PiperEnv(can_channel=_arg(args, "can", "can0"), can_bustype="socketcan",
-                       cameras=(_arg(args, "left_camera", "0"), _arg(args, "right_camera", "1")),
-                       tactile_size=size, control_hz=float(_arg(args, "control_hz", 12.0)), max_episode_s=3600.0)
+        env = PiperEnv(can_channel=_arg(args, "can_channel", None) or _arg(args, "can", "can0"),
+                       can_bustype="socketcan", cameras=_cameras_from_args(args), tactile_size=size,
+                       control_hz=hz, max_episode_s=3600.0, watchdog=watchdog)
         prompter = prompter or ConsolePrompter()
+    say(f"real-robot calibration: static hold {cfg.static_s:.0f} s, {cfg.unloads} unloads, {cfg.presses} presses, "
+        f"tactile {size[1]}x{size[0]} at {hz:g} Hz -> {out}")
     try:
         with env:
             env.reset()
             recording = record_protocol(env, base, prompter, cfg, say=say)
-        write_calibration(recording, base, out, say=say)
+        meta = {"protocol": "static-hold-and-unload (real robot)" + (" dry run" if node is not None else ""),
+                "config": asdict(cfg), "tactile_size": list(size), "control_hz": hz,
+                "cup": getattr(args, "cup", None)}
+        write_calibration(recording, base, out, meta=meta, say=say)
     finally:
         if node is not None:
             node.stop()
@@ -274,7 +295,7 @@ def run_real_calibration(args: argparse.Namespace, prompter: Prompter | None = N
 class ScenePrompter:
     """Answers the prompts by acting on a :class:`SyntheticGraspScene` (dry runs and tests)."""
 
-    def __init__(self, scene, say: Callable[[str], None] = print, press_n: float = 0.4) -> None:
+    def __init__(self, scene, say: Callable[[str], None] = print, press_n: float = 0.8) -> None:
         self.scene, self.say, self.press_n = scene, say, press_n
         self.steps: list[str] = []
 
@@ -293,7 +314,7 @@ class ScenePrompter:
             self.scene.support()
 
 
-def _dry_run_env(size: tuple[int, int], control_hz: float):
+def _dry_run_env(size: tuple[int, int], control_hz: float, watchdog=None):
     from tactilereflex_gym.envs.piper_env import DEFAULT_HOME, PiperEnv
     from tactilereflex_gym.hardware.frames import RenderedSource
     from tactilereflex_gym.hardware.grasp_scene import SyntheticGraspScene
@@ -305,7 +326,7 @@ def _dry_run_env(size: tuple[int, int], control_hz: float):
     cams = (RenderedSource("left", scene.render_left), RenderedSource("right", scene.render_right))
     try:
         env = PiperEnv(can_channel=channel, can_bustype="virtual", cameras=cams, tactile_size=size,
-                       control_hz=control_hz, max_episode_s=3600.0)
+                       control_hz=control_hz, max_episode_s=3600.0, watchdog=watchdog)
     except Exception:
         node.stop()
         raise

@@ -80,9 +80,11 @@ class SimulatedPiperNode:
         object_width: float | None = None,
         gripper_compliance: float = 2e-7,
         initial_q: np.ndarray | None = None,
+        slow_divider: int = 10,
     ) -> None:
         """``joint_speed`` rad/s, ``gripper_speed`` m/s; ``object_width`` m (None: nothing in the hand);
-        ``gripper_compliance`` m per effort count of squeeze past first contact."""
+        ``gripper_compliance`` m per effort count of squeeze past first contact; status and driver
+        frames go out every ``slow_divider``-th cycle (the arm sends them at a lower rate too)."""
         self.channel = channel
         self.interface = interface
         self.period = 1.0 / float(feedback_hz)
@@ -101,6 +103,8 @@ class SimulatedPiperNode:
         self._thread: threading.Thread | None = None
         self._bus: can.BusABC | None = None
         self.frames_sent = 0
+        self.slow_divider = max(1, int(slow_divider))
+        self._cycle = 0
 
     # ------------------------------------------------------------------ lifecycle
     def start(self) -> SimulatedPiperNode:
@@ -263,15 +267,19 @@ class SimulatedPiperNode:
             (P.ID_JOINT_FEEDBACK[2], P.pack_pair(q_counts[4], q_counts[5])),
             (P.ID_GRIPPER_FEEDBACK, P.pack_gripper_feedback(stroke_to_sdk(s.stroke), s.effort, status)),
         ]
-        moving = bool(np.any(np.abs(s.q_target - s.q) > 1e-4))
-        arm_status = f.arm_status or (0x01 if s.estop else 0x00)
-        frames.append((P.ID_ARM_STATUS, P.pack_status(s.ctrl_mode, arm_status, s.move_mode, int(moving), 0)))
-        drv = (1 << P.BIT_ENABLED if s.arm_enabled else 0) | f.driver_status_bits
-        frames += [(arb, P.pack_driver_low(drv)) for arb in P.ID_DRIVER_LOW]
+        self._cycle += 1
+        if self._cycle % self.slow_divider == 1 or self.slow_divider == 1:
+            moving = bool(np.any(np.abs(s.q_target - s.q) > 1e-4))
+            arm_status = f.arm_status or (0x01 if s.estop else 0x00)
+            frames.append((P.ID_ARM_STATUS, P.pack_status(s.ctrl_mode, arm_status, s.move_mode, int(moving), 0)))
+            drv = (1 << P.BIT_ENABLED if s.arm_enabled else 0) | f.driver_status_bits
+            frames += [(arb, P.pack_driver_low(drv)) for arb in P.ID_DRIVER_LOW]
         if f.frozen:
             for arb, data in frames:
                 self._frozen_frames.setdefault(arb, data)
             frames = [(arb, self._frozen_frames[arb]) for arb, _ in frames]
+        elif self._frozen_frames:
+            self._frozen_frames = {}
         out = []
         for arb, data in frames:
             if arb in f.dropped_ids:

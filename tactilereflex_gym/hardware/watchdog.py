@@ -33,10 +33,11 @@ class WatchdogConfig:
     """Feedback whose content has not changed for this long while a move is pending is frozen."""
     frozen_q_tol: float = 0.02
     frozen_stroke_tol: float = 0.002
-    camera_stale_s: float = 0.100
-    """No new tactile frame for this long: the camera stopped."""
-    camera_frozen_s: float = 0.100
-    """Byte-identical tactile frames for this long: the camera froze (real sensors always show noise)."""
+    camera_stale_s: float = 0.120
+    """No new tactile frame for this long: the camera stopped (4 frame periods at 30 fps)."""
+    camera_frozen_s: float = 0.090
+    """Byte-identical tactile frames arriving for this long: the camera froze (real sensors always
+    show noise, so two identical frames never happen on a live one)."""
     black_max: int = 16
     """A frame whose brightest pixel is below this is all black."""
     saturated_min: int = 240
@@ -79,7 +80,7 @@ class FrameHealth:
     age: float
     """Seconds since the last frame arrived (inf before the first)."""
     unchanged_s: float
-    """Seconds since the frame content last changed."""
+    """Seconds between the last content change and the newest (identical) frame."""
     garbage: str | None
     """Why the last frame is unusable (wrong size, all black, saturated), or None."""
 

@@ -14,7 +14,9 @@ Two steps, because tau is needed before any contact support exists:
                  ``slip_placement`` of the gap (0.5: equal margin to noise and to slip)
    theta_c       in the gap weakest load-decrease dip <= theta_c <= P0.1(static dC_y), at
                  ``release_placement`` of the gap measured from the dips (0.1: at the weak
-                 end of the release cluster, like the paper's -10 px / -3.5 px)
+                 end of the release cluster, like the paper's -10 px / -3.5 px). A dip is the
+                 most negative dC_y (background CoP tracking only) on the frames of the
+                 release window where R3 could fire (dual contact, EMA S_y < theta_q)
    f_stop        weakest contact-onset level min(F_n_raw L, R) over closings, which must
                  exceed P99.9 of the same signal on no-contact frames
    ============  =====================================================================
@@ -365,6 +367,19 @@ def slip_events(rec: CalibrationRecording, peak_window: int = 1) -> list[tuple[i
     return out
 
 
+def ema_max(sy_raw: np.ndarray, alpha: float, episode: np.ndarray) -> np.ndarray:
+    """max over sensors of the EMA of raw S_y, as TactileProxies computes it (restarts per episode)."""
+    out = np.empty(len(sy_raw))
+    ema = None
+    for i, v in enumerate(sy_raw):
+        if ema is None or (i > 0 and episode[i] != episode[i - 1]):
+            ema = v.astype(float).copy()
+        else:
+            ema = alpha * v + (1 - alpha) * ema
+        out[i] = ema.max()
+    return out
+
+
 def background_dcy(rec: CalibrationRecording, alpha_bg: float) -> np.ndarray:
     """dC_y as the controller sees it with background tracking only (release not yet calibrated).
 
@@ -509,15 +524,27 @@ def calibrate_thresholds(
     der["theta_s"].details["alarms_in_other_events"] = int(np.sum(_frame_sy_max(rec)[busy] >= theta_s))
     der["theta_s"].details["frames_in_other_events"] = int(busy.sum())
 
-    # --- theta_c: load-decrease dips of dC_y against the static-hold CoP noise
+    # --- theta_c: load-decrease dips of dC_y against the static-hold CoP noise. A dip counts
+    # only on frames where R3 could act (dual contact, EMA shear below theta_q): during the
+    # release motion itself the shear gate is closed, and the dip the controller can use is the
+    # one left once the gel has settled, in the event window (the release and the unlabelled
+    # frames after it, up to the next event).
     dcy = background_dcy(rec, base.alpha_bg)
+    quiet = ema_max(rec.sy_raw, base.alpha, rec.episode) < theta_q
     static_dcy = dcy[static & np.isfinite(dcy)]
     samples["static_dcy"] = static_dcy
     dips = []
+    n_release, n_loud = 0, 0
     for a, b in _runs(rec.event == "release", rec.episode):
-        win = dcy[a:b]
+        n_release += 1
+        end = b
+        while end < len(rec) and rec.event[end] == "none" and rec.episode[end] == rec.episode[a]:
+            end += 1
+        win = dcy[a:end][quiet[a:end]]
         if np.isfinite(win).any():
             dips.append(float(np.nanmin(win)))
+        else:
+            n_loud += 1
     samples["release_dips"] = np.asarray(dips)
     theta_c = base.theta_c
     if dips and static_dcy.size:
@@ -531,10 +558,11 @@ def calibrate_thresholds(
             f"weakest load-decrease dip <= theta_c <= P0.1(static dC_y), at {release_placement:g} of the gap "
             "from the dips (weak end of the release cluster)",
             0.1, static_dcy.size, len(dips),
-            details={"noise_p0_1": noise_c, "weakest_dip": weakest_dip, "strongest_dip": min(dips)},
+            details={"noise_p0_1": noise_c, "weakest_dip": weakest_dip, "strongest_dip": min(dips),
+                     "release_events": n_release, "events_never_quiet": n_loud},
         )
     else:
-        why = "no 'release' (load-decrease) event with dual contact"
+        why = "no 'release' (load-decrease) event with dual contact and quiet shear"
         warnings.warn(WARN_KEPT.format(name="theta_c", why=why, value=theta_c), stacklevel=2)
         der["theta_c"] = Derivation("theta_c", theta_c, f"not derived: {why}", derived=False)
 

@@ -5,10 +5,17 @@ computed at, so thresholds keep their meaning; each backend still needs its own 
 ``theta_s`` / ``theta_q`` because their noise floors differ slightly (see docs/reflex.md).
 
 - ``farneback_full``: the paper's definition, Farneback on the whole frame (reference, slow).
-- ``farneback_roi``: Farneback on the bounding box of the contact support plus a margin,
-  optionally downscaled (``flow_downscale``); the margin keeps the border effects of the crop
-  away from the contact pixels.
-- ``dis``: OpenCV's DIS optical flow on the same ROI.
+- ``farneback_roi`` (default): the same Farneback, at full resolution, only where it is needed.
+  A contact whose ROI (bounding box of the support plus ``flow_roi_margin``) fits in
+  ``flow_max_pixels`` is processed as one crop; a larger one is sampled by ``flow_tile``-sized
+  tiles spread over the support (a Fibonacci lattice over its bounding box), each with the margin,
+  packed side by side into one mosaic and processed by one Farneback call. With a margin of at
+  least 12 px the flow inside a crop or tile equals the full-frame flow pixel for pixel (measured
+  for the standard parameters), so S_y differs from ``farneback_full`` only by the median being
+  taken over a spatial sample of the support instead of all of it; the cost is bounded by the
+  pixel budget whatever the contact size. ``flow_downscale > 1`` instead runs Farneback on the
+  ROI downscaled (faster, but it blurs static gel structure and reads S_y higher).
+- ``dis``: OpenCV's DIS optical flow on the ROI.
 """
 
 from __future__ import annotations
@@ -84,12 +91,39 @@ class _RoiBackend:
         return _median_abs_vy(vy, m, float(d))
 
 
+def _fibonacci_cells(occupied: np.ndarray, k: int) -> list[tuple[int, int]]:
+    """k distinct occupied cells (row, col) nearest to a Fibonacci lattice over the cell grid."""
+    rows, cols = np.nonzero(occupied)
+    if rows.size <= k:
+        return list(zip(rows.tolist(), cols.tolist(), strict=True))
+    ny, nx = occupied.shape
+    golden = (np.sqrt(5.0) - 1.0) / 2.0
+    t = np.arange(k) + 0.5
+    targets = np.stack([(t / k) * ny, np.mod(t * golden, 1.0) * nx], axis=1) - 0.5
+    cells = np.stack([rows, cols], axis=1).astype(float)
+    chosen: list[int] = []
+    free = np.ones(rows.size, bool)
+    for ty, tx in targets:
+        d = (cells[:, 0] - ty) ** 2 + (cells[:, 1] - tx) ** 2
+        d[~free] = np.inf
+        i = int(np.argmin(d))
+        free[i] = False
+        chosen.append(i)
+    return [(int(rows[i]), int(cols[i])) for i in sorted(chosen)]
+
+
 class FarnebackBackend(_RoiBackend):
-    """Farneback flow, on the contact ROI (``roi=True``) or on the full frame (paper reference)."""
+    """Farneback flow, on the contact ROI / tiles (``roi=True``) or on the full frame (paper reference)."""
 
     def __init__(self, params: ReflexParams, roi: bool = True) -> None:
         super().__init__(params.flow_roi_margin, params.flow_downscale if roi else 1)
         self.roi = roi
+        self.max_pixels = params.flow_max_pixels
+        self.tile = params.flow_tile
+        self.last_sampled_pixels = 0
+        """Support pixels the last median was taken over (diagnostics)."""
+        self.last_tiles: list[tuple[int, int]] = []
+        """Top-left corners of the tiles sampled in the last call ([] for a single crop)."""
         self.args = (
             0.5,
             params.farneback_levels,
@@ -104,9 +138,61 @@ class FarnebackBackend(_RoiBackend):
         return cv2.calcOpticalFlowFarneback(prev, cur, None, *self.args)[..., 1]
 
     def shear(self, prev: np.ndarray, cur: np.ndarray, mask: np.ndarray) -> float:
-        if self.roi:
+        if not self.roi:
+            self.last_sampled_pixels = int(cv2.countNonZero(mask))
+            return _median_abs_vy(self._flow_y(prev, cur), mask, 1.0)
+        if self.downscale > 1:
             return super().shear(prev, cur, mask)
-        return _median_abs_vy(self._flow_y(prev, cur), mask, 1.0)
+        x0, y0, x1, y1 = _roi(mask, self.margin, 1)
+        if (x1 - x0) * (y1 - y0) <= self.max_pixels:
+            m = mask[y0:y1, x0:x1]
+            self.last_tiles = []
+            self.last_sampled_pixels = int(cv2.countNonZero(m))
+            vy = self._flow_y(np.ascontiguousarray(prev[y0:y1, x0:x1]), np.ascontiguousarray(cur[y0:y1, x0:x1]))
+            return _median_abs_vy(vy, m, 1.0)
+        return self._tiled(prev, cur, mask)
+
+    def _tiled(self, prev: np.ndarray, cur: np.ndarray, mask: np.ndarray) -> float:
+        t, mg = self.tile, self.margin
+        h, w = mask.shape
+        bx, by, bw, bh = cv2.boundingRect(mask)
+        nx, ny = -(-bw // t), -(-bh // t)
+        # occupancy of each t x t cell of the support's bounding box in one resize
+        box = np.zeros((ny * t, nx * t), np.uint8)
+        sub = mask[by : by + ny * t, bx : bx + nx * t]
+        box[: sub.shape[0], : sub.shape[1]] = sub
+        occ = cv2.resize(box, (nx, ny), interpolation=cv2.INTER_AREA)
+        # every cell touching the support is a candidate, so that edge cells are sampled as often
+        # as they occur: each tile then contributes its support pixels, and the sample keeps the
+        # population's centre/edge mix (the edges of a contact are where the flow is noisiest)
+        occupied = occ > 0
+        slot = t + 2 * mg
+        k = max(1, self.max_pixels // (slot * slot))
+        cells = _fibonacci_cells(occupied, k)
+        mos_p = np.empty((slot, slot * len(cells)), np.uint8)
+        mos_c = np.empty_like(mos_p)
+        origins = []
+        for n, (r, c) in enumerate(cells):
+            cx = min(max(bx + c * t, 0), w - t)
+            cy = min(max(by + r * t, 0), h - t)
+            origins.append((cx, cy))
+            wx0, wy0, wx1, wy1 = cx - mg, cy - mg, cx + t + mg, cy + t + mg
+            cx0, cy0, cx1, cy1 = max(wx0, 0), max(wy0, 0), min(wx1, w), min(wy1, h)
+            pads = (cy0 - wy0, wy1 - cy1, cx0 - wx0, wx1 - cx1)
+            for src, dst in ((prev, mos_p), (cur, mos_c)):
+                win = src[cy0:cy1, cx0:cx1]
+                if any(pads):
+                    win = cv2.copyMakeBorder(win, *pads, cv2.BORDER_REPLICATE)
+                dst[:, n * slot : (n + 1) * slot] = win
+        vy = self._flow_y(mos_p, mos_c)
+        vals = []
+        for n, (cx, cy) in enumerate(origins):
+            inner = vy[mg : mg + t, n * slot + mg : n * slot + mg + t]
+            vals.append(inner[mask[cy : cy + t, cx : cx + t] > 0])
+        sel = np.concatenate(vals) if vals else np.empty(0, np.float32)
+        self.last_tiles = origins
+        self.last_sampled_pixels = int(sel.size)
+        return float(np.median(np.abs(sel))) if sel.size else 0.0
 
 
 class DisBackend(_RoiBackend):

@@ -52,16 +52,22 @@ class ReflexParams:
     # --- shear / optical flow ---
     flow_backend: str = "farneback_roi"
     """One of FLOW_BACKENDS. Each backend needs its own calibration of theta_s / theta_q."""
-    flow_roi_margin: int = 24
-    """Pixels added around the contact support's bounding box for the ROI flow backends."""
-    flow_downscale: int = 2
+    flow_roi_margin: int = 12
+    """Pixels of context around the ROI / each tile (>= 12 reproduces full-frame Farneback inside)."""
+    flow_max_pixels: int = 32768
+    """Pixel budget of one Farneback call in ``farneback_roi``; larger contacts are sampled by tiles."""
+    flow_tile: int = 32
+    """Side of the sampling tiles of ``farneback_roi`` (pixels of support used per tile)."""
+    flow_downscale: int = 1
     """Integer downscale of the ROI before flow (S_y is rescaled to full-resolution pixels).
 
-    Ignored by ``farneback_full``, which is the paper's full-resolution reference."""
-    farneback_levels: int = 3
-    """Farneback pyramid levels (OpenCV's standard settings 0.5/3/15/3/5/1.2 are the reference)."""
+    Ignored by ``farneback_full``. It blurs static gel structure and reads S_y high on fine
+    textures (see docs/reflex.md), so it is off by default."""
+    farneback_levels: int = 1
+    """Farneback pyramid levels. 1 level / 2 iterations give the S_y of OpenCV's standard
+    0.5/3/15/3/5/1.2 settings within 0.3% up to 6 px/frame (measured), at about 60% of the cost."""
     farneback_winsize: int = 15
-    farneback_iterations: int = 3
+    farneback_iterations: int = 2
     farneback_poly_n: int = 5
     farneback_poly_sigma: float = 1.2
     dis_preset: str = "ultrafast"
@@ -143,6 +149,13 @@ class ReflexParams:
             bad(f"flow_downscale={self.flow_downscale} must be >= 1")
         if self.flow_roi_margin < 0:
             bad(f"flow_roi_margin={self.flow_roi_margin} must be >= 0")
+        if self.flow_tile < 8:
+            bad(f"flow_tile={self.flow_tile} must be >= 8 pixels")
+        if self.flow_max_pixels < (self.flow_tile + 2 * self.flow_roi_margin) ** 2:
+            bad(
+                f"flow_max_pixels={self.flow_max_pixels} must hold at least one tile with its margin "
+                f"({(self.flow_tile + 2 * self.flow_roi_margin) ** 2} pixels)"
+            )
         if self.dis_preset not in ("ultrafast", "fast", "medium"):
             bad(f"dis_preset={self.dis_preset!r}, expected one of ultrafast, fast, medium")
         if self.farneback_levels < 1 or self.farneback_iterations < 1:

@@ -38,8 +38,9 @@ class CupSpec:
     """Empty cup mass (kg): the paper's disposable cup is 3.5-5 g."""
     friction: float = 0.8
     """Pad-cup sliding friction coefficient (silicone gel on polypropylene)."""
-    torsional_friction: float = 0.0024
-    """Torsional friction length (m) = (2/3) mu a for a gel contact patch of radius a of about 4.5 mm."""
+    torsional_friction: float = 0.0008
+    """Torsional friction length (m) of each of the two contact points: (2/3) mu w for the ~1.5 mm
+    half-width of the contact strip the straight wall presses into the gel."""
     wall_stiffness: float = 3000.0
     """Elastic radial stiffness of the wall under one pad (N/m)."""
     yield_force: float = 3.2
@@ -50,8 +51,9 @@ class CupSpec:
     """Stiffness of the plastic element below yield (N/m); large so the elastic part dominates."""
     deform_threshold_mm: float = 1.0
     """Permanent set (mm, largest of both walls) counted as irreversible deformation."""
-    grasp_height: float = 0.035
-    """Height of the pad centres above the cup's inner bottom at the nominal grasp (m)."""
+    grasp_height: float = 0.045
+    """Height of the pad centres above the cup's inner bottom at the nominal grasp (m): just under
+    the rim, where one holds a disposable cup."""
 
     def __post_init__(self) -> None:
         checks = [
@@ -107,10 +109,10 @@ HARD_CUP = CupSpec(
     height=0.06,
     mass=0.030,
     friction=0.6,
-    torsional_friction=0.0018,
+    torsional_friction=0.0006,
     wall_stiffness=60000.0,
     yield_force=0.0,
-    grasp_height=0.04,
+    grasp_height=0.048,
 )
 
 

@@ -26,9 +26,9 @@ Chosen so the paper's regime holds (docs/simulator.md, "effort-to-force constant
 PAD_Z = 0.115
 """Distance of the pad centres from the flange along the approach axis (m)."""
 PAD_THICK = 0.003
-GRIPPER_KP = 30000.0
+GRIPPER_KP = 10000.0
 """Stiffness of the stroke position servo (N/m of stroke)."""
-GRIPPER_KV = 150.0
+GRIPPER_KV = 100.0
 GRASP_POS = np.array([0.30, 0.0, 0.20])
 """Home grip-centre position (m): where the cup's grasp point sits on its support block."""
 GRASP_MAT = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])
@@ -39,12 +39,15 @@ TARGET_RADIUS = 0.045
 TARGET_HEIGHT = 0.05
 WALL_THICK = 0.0004
 """Cup wall thickness (m): the paper's cups have 0.3-0.5 mm walls."""
-PATCH_SEMI = (0.014, 0.007, 0.02)
-"""Wall patch ellipsoid semi-axes (m): tangential, radial, axial. Tangential^2 / radial = 28 mm
-matches the cup's curvature where the pad touches it."""
+PATCH_RADIUS = 0.014
+"""Radius (m) of the vertical capsule that stands for the wall under a pad. A line contact (two
+contact points) keeps the squeezed cup stable against rolling, which a single curved point
+contact is not; the horizontal curvature is twice the real cup's (see docs/simulator.md)."""
+PATCH_HALF_LEN = 0.002
 CONTACT_SOLREF = (0.004, 1.0)
 CONTACT_SOLIMP = (0.95, 0.99, 0.0005, 0.5, 2.0)
 
+ERR_BAD_TARGET = "target_pos must be 3 finite numbers (m) of the container base on the table, got {value!r}"
 ERR_BAD_GRASP_OFFSET = "grasp_offset must be 3 finite numbers in metres with |offset| <= 0.015 m, got {value!r}"
 
 
@@ -64,7 +67,7 @@ def gripper_xml() -> str:
     for side, sgn, xy in (("left", 1, "0 0 -1 1 0 0"), ("right", -1, "0 0 1 1 0 0")):
         fingers.append(
             f'<body name="finger_{side}" pos="0 0 {PAD_Z}">'
-            f'<joint name="finger_{side}" type="slide" axis="0 {sgn} 0" range="0 0.035" armature="0.01" damping="20"/>'
+            f'<joint name="finger_{side}" type="slide" axis="0 {sgn} 0" range="0 0.035" armature="0.1" damping="20"/>'
             f'<geom name="pad_{side}" pos="0 {sgn * PAD_THICK / 2} 0" {pad_common}/>'
             f'<geom type="box" pos="0 {sgn * (PAD_THICK + 0.004)} -0.03" size="0.012 0.004 0.045" group="1" '
             'contype="0" conaffinity="0" rgba="0.15 0.15 0.15 1" mass="0.02"/>'
@@ -84,11 +87,11 @@ def cup_xml(spec: CupSpec, pos: np.ndarray, volume_ml: float) -> str:
     lumped liquid body (its mass and centre of mass are rewritten by ``sim.liquid`` each step)."""
     R, H = spec.radius, spec.height
     Ro = R + WALL_THICK
-    a, c, b = PATCH_SEMI
+    c = PATCH_RADIUS
     patch_mass = 0.0003
     friction = f"{spec.friction} {spec.torsional_friction} 0.0001"
     patch_attr = (
-        f'type="ellipsoid" size="{a} {c} {b}" group="{cv.OBJECT_GEOM_GROUP}" contype="2" conaffinity="4" '
+        f'type="capsule" size="{c} {PATCH_HALF_LEN}" group="{cv.OBJECT_GEOM_GROUP}" contype="2" conaffinity="4" '
         f'condim="6" friction="{friction}" solref="{_f(CONTACT_SOLREF)}" solimp="{_f(CONTACT_SOLIMP)}" '
         'rgba="0.85 0.85 0.95 0.6"'
     )
@@ -103,10 +106,10 @@ def cup_xml(spec: CupSpec, pos: np.ndarray, volume_ml: float) -> str:
                 '<inertial pos="0 0 0" mass="0.0002" diaginertia="1e-9 1e-9 1e-9"/>'
                 f'<joint name="wall_{side}_plastic" type="slide" axis="0 {-sgn} 0" '
                 f'stiffness="{spec.plastic_stiffness}" springyield="{yield_disp:.9g}" '
-                f'damping="{spec.creep_damping}" armature="0.01" range="-0.0005 0.02"/>'
+                f'damping="{spec.creep_damping}" armature="0.05" range="-0.0005 0.02"/>'
                 f'<body name="wall_{side}">'
                 f'<joint name="wall_{side}_elastic" type="slide" axis="0 {-sgn} 0" '
-                f'stiffness="{spec.wall_stiffness}" damping="12" armature="0.01" range="-0.001 0.02"/>'
+                f'stiffness="{spec.wall_stiffness}" damping="12" armature="0.05" range="-0.001 0.02"/>'
                 f'<geom name="wall_{side}_patch" pos="0 {-sgn * c} 0" mass="{patch_mass}" {patch_attr}/>'
                 "</body></body>"
             )
@@ -141,7 +144,7 @@ def cup_xml(spec: CupSpec, pos: np.ndarray, volume_ml: float) -> str:
     )
 
 
-def target_xml() -> str:
+def target_xml(target_pos=None) -> str:
     """Open container on the table that the pour aims at (static, collides with a dropped cup)."""
     r, h, t = TARGET_RADIUS, TARGET_HEIGHT, 0.002
     geoms = [f'<geom type="cylinder" size="{r} {t / 2}" pos="0 0 {t / 2}" rgba="0.3 0.6 0.3 1"/>']
@@ -153,7 +156,8 @@ def target_xml() -> str:
             f'<geom type="box" size="{t / 2} {half_w:.6f} {h / 2}" pos="{r * math.cos(ang):.6f} '
             f'{r * math.sin(ang):.6f} {h / 2}" euler="0 0 {ang:.6f}" rgba="0.3 0.6 0.3 0.6"/>'
         )
-    return f'<body name="{cv.TARGET_BODY}" pos="{_f(TARGET_POS)}">' + "".join(geoms) + "</body>"
+    pos = TARGET_POS if target_pos is None else np.asarray(target_pos, dtype=float)
+    return f'<body name="{cv.TARGET_BODY}" pos="{_f(pos)}">' + "".join(geoms) + "</body>"
 
 
 def _assemble(arm: str, world_extra: str, support: str = "", n_extra_act: str = "") -> str:
@@ -195,6 +199,7 @@ def build_model(
     cup: str | CupSpec = "soft",
     volume_ml: float = 0.0,
     grasp_offset=(0.0, 0.0, 0.0),
+    target_pos=None,
 ) -> mujoco.MjModel:
     """The full scene with the cup on its support block, its grasp point ``grasp_offset`` (m, world
     frame) away from the home grip centre (an off-centre grasp for nonzero y)."""
@@ -202,6 +207,10 @@ def build_model(
     off = np.asarray(grasp_offset, dtype=float)
     if off.shape != (3,) or not np.all(np.isfinite(off)) or np.linalg.norm(off) > 0.015:
         raise ValueError(ERR_BAD_GRASP_OFFSET.format(value=grasp_offset))
+    if target_pos is not None:
+        tp = np.asarray(target_pos, dtype=float)
+        if tp.shape != (3,) or not np.all(np.isfinite(tp)):
+            raise ValueError(ERR_BAD_TARGET.format(value=target_pos))
     cup_pos = GRASP_POS - np.array([0.0, 0.0, spec.grasp_height]) - off
     bottom_z = cup_pos[2] - 0.002
     support = (
@@ -209,7 +218,7 @@ def build_model(
         f'<geom type="box" size="0.035 0.035 {bottom_z / 2}" contype="1" conaffinity="1" condim="3" '
         'friction="0.8 0.005 0.0001" rgba="0.4 0.4 0.5 1"/></body>'
     )
-    xml = _assemble(arm_xml(gripper_xml()), cup_xml(spec, cup_pos, volume_ml) + target_xml(), support)
+    xml = _assemble(arm_xml(gripper_xml()), cup_xml(spec, cup_pos, volume_ml) + target_xml(target_pos), support)
     return mujoco.MjModel.from_xml_string(xml)
 
 

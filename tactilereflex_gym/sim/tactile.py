@@ -13,8 +13,8 @@
 4. vignetting, per-frame gain flicker and jitter, Gaussian pixel noise; uint8.
 
 The images are a pure function of the MuJoCo states rendered since :meth:`reset` and of the seed
-given to it: the only memory is the gel's shear play (hysteresis) state, besides the seeded noise
-stream.
+given to it: the only memory is the gel's shear state (play hysteresis and viscoelastic lag,
+advanced by ``data.time``), besides the seeded noise stream.
 Parameters: :class:`~tactilereflex_gym.sim.tactile_config.TactileConfig` (units documented there).
 """
 
@@ -103,6 +103,9 @@ class TactileSensorModel:
         self.textures, self.gels_v, self.noise = [], [], []
         self._load_state = [np.zeros(2), np.zeros(2)]   # per pad: the gel's (ft, tz) after play
         self._twist_state = [0.0, 0.0]
+        self._gel_load = [np.zeros(2), np.zeros(2)]     # per pad: the lagged (ft, tz) the gel shows
+        self._gel_twist = [0.0, 0.0]
+        self._last_time: float | None = None
         markers = marker_layer(h, w, p.marker_spacing_m * self.px_per_m, p.marker_radius_m * self.px_per_m)
         for _ in range(2):
             tile = tileable_noise(rng, TEXTURE_TEXELS, TEXELS_PER_FEATURE) * np.float32(p.texture_contrast_grey)
@@ -121,6 +124,11 @@ class TactileSensorModel:
         """Both tactile images (left, right): uint8 (height, width), y along gravity when upright."""
         contacts = self.probe.read(data)
         self.last_contacts = contacts
+        t = float(data.time)
+        dt = None if self._last_time is None or t < self._last_time else t - self._last_time
+        tau = self.params.shear_relaxation_s
+        self._lag = 1.0 if dt is None or tau <= 0 else 1.0 - math.exp(-dt / tau)
+        self._last_time = t
         return self._render_pad(contacts[0], 0), self._render_pad(contacts[1], 1)
 
     def _up(self, grid: np.ndarray, roi: tuple[int, int, int, int], extrapolate: bool) -> np.ndarray:
@@ -165,12 +173,15 @@ class TactileSensorModel:
         return depth.astype(np.float32)
 
     def _play(self, c: PadContact, side: int, contact: bool) -> tuple[np.ndarray, float]:
-        """Tangential load and twist the gel responds to: play operators on the contact loads."""
+        """Tangential load and twist the gel shows: play operators on the contact loads, then the
+        viscoelastic lag; both reset when the pad loses contact."""
         p = self.params
         if not contact:
             self._load_state[side] = np.zeros(2)
             self._twist_state[side] = 0.0
-            return self._load_state[side], 0.0
+            self._gel_load[side] = np.zeros(2)
+            self._gel_twist[side] = 0.0
+            return self._gel_load[side], 0.0
         state = self._load_state[side]
         gap = c.ft - state
         norm = float(np.hypot(*gap))
@@ -180,7 +191,10 @@ class TactileSensorModel:
         tw = self._twist_state[side]
         tw = float(np.clip(tw, c.tz - p.twist_hysteresis_nm, c.tz + p.twist_hysteresis_nm))
         self._twist_state[side] = tw
-        return state, tw
+        a = self._lag
+        self._gel_load[side] = self._gel_load[side] + a * (state - self._gel_load[side])
+        self._gel_twist[side] += a * (tw - self._gel_twist[side])
+        return self._gel_load[side], self._gel_twist[side]
 
     def _render_pad(self, c: PadContact, side: int) -> np.ndarray:
         p, rng = self.params, self._rng

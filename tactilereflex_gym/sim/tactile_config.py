@@ -62,7 +62,7 @@ class TactileConfig:
     """Exponent of the force-indentation law (Hertz-like contact: < 1)."""
     max_indent_m: float = 0.003
     """Indentation cap (gel thickness), m."""
-    shear_compliance_m_per_n: float = 0.0003
+    shear_compliance_m_per_n: float = 0.00015
     """Elastic displacement of the gel surface per newton of tangential load, m/N."""
     twist_compliance_rad_per_nm: float = 3.0
     """Elastic rotation of the gel surface per N*m of torque about the gel normal, rad/(N*m)."""
@@ -72,6 +72,9 @@ class TactileConfig:
     redistribution of friction in statically indeterminate holds (pads + support) out of the image."""
     twist_hysteresis_nm: float = 0.0006
     """Play width of the gel's response to torque about its normal, N*m."""
+    shear_relaxation_s: float = 0.15
+    """Viscoelastic time constant of the gel's shear: the displacement follows the (play-filtered)
+    load with this first-order lag in simulated time, s (0 = instantaneous)."""
     shear_spread_m: float = 0.003
     """Gaussian spread of the shear displacement field around the contact, m."""
 
@@ -90,13 +93,13 @@ class TactileConfig:
     """Radius of a marker dot, m."""
     marker_contrast_grey: float = -40.0
     """Brightness of a marker dot relative to the gel, grey levels (negative = dark)."""
-    depth_gain_grey_per_mm: float = 30.0
+    depth_gain_grey_per_mm: float = 100.0
     """Brightness increase per millimetre of local indentation, grey levels/mm."""
     shading_gain_grey: float = 20.0
     """Directional-light shading per unit surface slope, grey levels."""
     light_angle_rad: float = math.pi / 4
     """In-plane direction the light comes from (0 = +x image axis), rad."""
-    texture_contrast_grey: float = 18.0
+    texture_contrast_grey: float = 12.0
     """Std of the object-surface texture imprinted where the gel is pressed, grey levels."""
     texture_size_m: float = 0.0004
     """Feature size of the object-surface texture, m."""
@@ -143,7 +146,7 @@ class TactileConfig:
             if not getattr(self, name) > 0:
                 bad(f"{name}={getattr(self, name)} must be > 0")
         for name in ("shear_compliance_m_per_n", "twist_compliance_rad_per_nm", "speckle_contrast_grey",
-                     "shear_hysteresis_n", "twist_hysteresis_nm",
+                     "shear_hysteresis_n", "twist_hysteresis_nm", "shear_relaxation_s",
                      "depth_gain_grey_per_mm", "shading_gain_grey", "texture_contrast_grey",
                      "noise_std_grey", "gain_flicker_std", "jitter_std_m", "marker_spacing_m"):
             if getattr(self, name) < 0:

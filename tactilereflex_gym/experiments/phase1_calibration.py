@@ -1,0 +1,507 @@
+"""Phase 1 of the paper: the noise-statistics calibration protocol, run in simulation.
+
+Reusable pieces (the real-robot calibration uses (a) and (c) with camera frames and operator labels):
+
+(a) :class:`ProtocolRecorder` turns a labelled stream of tactile frame pairs into the core's
+    :class:`~tactilereflex_gym.reflex.calibration.CalibrationRecording`: first no-contact frames
+    (-> tau, n_min by :func:`estimate_noise_floor`), then every protocol frame through
+    ``TactileProxies`` running at that tau / n_min.
+(b) :func:`drive_sim_protocol` runs episodes of ``TactileReflex/CalibrationProtocol-v0`` (static
+    hold, liftoff, pushes, press-releases, labelled in ``info``) into a recorder.
+(c) :func:`calibrate_and_write` calls ``calibrate_thresholds`` and writes params.json, report.txt,
+    report.md, calibration.png, plus the side-by-side comparison with the paper's tables
+    (``tab:thresholds``, ``tab:sy_separation``) and the held-out TPR/FPR of theta_s.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from tactilereflex_gym.reflex import ReflexParams, TactileProxies
+from tactilereflex_gym.reflex.calibration import (
+    CalibrationRecording,
+    CalibrationResult,
+    NoiseFloor,
+    calibrate_thresholds,
+    estimate_noise_floor,
+    slip_events,
+)
+
+logger = logging.getLogger(__name__)
+
+CUPS = ("soft", "hard")
+ENV_ID = "TactileReflex/CalibrationProtocol-v0"
+
+ERR_UNKNOWN_CUP = "unknown cup {cup!r}: choose one of {choices}"
+ERR_NO_NOISE = (
+    "the protocol produced only {n} no-contact frame pair(s) before the first contact; at least {need} "
+    "are needed to estimate tau and n_min (start with the gripper open and record longer)"
+)
+ERR_NOT_STARTED = "ProtocolRecorder.add() before start(): record no-contact frames and call start() first"
+ERR_ALREADY_STARTED = "ProtocolRecorder.add_noise_frame() after start(): the noise floor is already fixed"
+ERR_EMPTY = "ProtocolRecorder has no protocol frames: nothing to calibrate"
+ERR_EPISODES = "episodes must be a positive integer, got {value!r}"
+ERR_ENV_MISSING = (
+    "the simulated calibration protocol needs the env {env_id} ({exc}); install the full package or run "
+    "`tactilereflex calibrate --real` on the robot"
+)
+
+# --- the paper's reported values (for the side-by-side comparison only; never used as thresholds)
+PAPER_THRESHOLDS: dict[str, dict[str, float]] = {
+    "soft": {"theta_s": 0.20, "theta_q": 0.12, "theta_c": -10.0, "f_lim": 45.0, "f_stop": 1.3},
+    "hard": {"theta_s": 0.20, "theta_q": 0.10, "theta_c": -3.5, "f_lim": 100.0, "f_stop": 5.5},
+}
+"""Paper table ``tab:thresholds`` (real MC-Tac sensors)."""
+PAPER_SY_SEPARATION: dict[str, dict[str, Any]] = {
+    "soft": {"noise_p95": 0.112, "liftoff": (0.429, "3.8x", "11"), "push": (0.207, "---", ">=55")},
+    "hard": {"noise_p95": 0.083, "liftoff": (0.204, "2.4x", "7"), "push": (0.201, "---", "45")},
+}
+"""Paper table ``tab:sy_separation``: noise P95 and, per slip source, (weakest peak, SNR, N)."""
+PAPER_LIFTOFF_PEAKS = {"soft": (0.43, 0.77), "hard": (0.20, 0.63)}
+"""Paper table ``tab:cross_material``: range of liftoff S_y peaks."""
+PAPER_RELEASE_DCY = {"soft": (-29.0, -10.0), "hard": (-3.6, -3.0)}
+"""Paper Exp. 3: range of dC_y in press-release trials (px)."""
+
+MIN_NOISE_FRAMES = 8
+HOLD_EFFORT = {"soft": 2500.0, "hard": 4000.0}
+"""Holding effort of the simulated protocol (Piper counts): enough that the protocol's pushes and
+presses do not drop the cup, below the soft cup's yield (about 3.3 N)."""
+SLIP_SOURCES = ("liftoff", "push", "press", "release", "static", "none")
+
+
+# ---------------------------------------------------------------------- (a) recorder
+class ProtocolRecorder:
+    """Collects a calibration protocol: no-contact frames first, then labelled protocol frames.
+
+    Usage::
+
+        rec = ProtocolRecorder(base)
+        for left, right in open_gripper_frames: rec.add_noise_frame(left, right)
+        rec.start()                                  # tau, n_min from the noise; proxies created
+        for each cycle: rec.add(left, right, event, slip_true, episode)
+        recording = rec.recording()
+    """
+
+    def __init__(self, base: ReflexParams | None = None) -> None:
+        self.base = base if base is not None else ReflexParams()
+        self._noise: tuple[list[np.ndarray], list[np.ndarray]] = ([], [])
+        self.noise: list[NoiseFloor] = []
+        self.params: ReflexParams | None = None
+        self.proxies: TactileProxies | None = None
+        self._readings: list = []
+        self._events: list[str] = []
+        self._slip: list[bool] = []
+        self._episode: list[int] = []
+        self._reference: tuple[np.ndarray, np.ndarray] | None = None
+
+    @property
+    def started(self) -> bool:
+        return self.proxies is not None
+
+    @property
+    def n_noise_frames(self) -> int:
+        return len(self._noise[0])
+
+    def add_noise_frame(self, left: np.ndarray, right: np.ndarray) -> None:
+        """One no-contact frame pair (open gripper); the first one becomes I_ref."""
+        if self.started:
+            raise RuntimeError(ERR_ALREADY_STARTED)
+        if self._reference is None:
+            self._reference = (left.copy(), right.copy())
+        else:
+            self._noise[0].append(left.copy())
+            self._noise[1].append(right.copy())
+
+    def start(self) -> ReflexParams:
+        """Estimate tau / n_min per sensor (the larger of the two is used) and create the proxies."""
+        n = self.n_noise_frames
+        if self._reference is None or n < MIN_NOISE_FRAMES:
+            raise ValueError(ERR_NO_NOISE.format(n=n + (self._reference is not None), need=MIN_NOISE_FRAMES + 1))
+        self.noise = [estimate_noise_floor(frames, ref, self.base)
+                      for frames, ref in zip(self._noise, self._reference, strict=True)]
+        tau = max(nf.tau for nf in self.noise)
+        n_min = max(nf.n_min for nf in self.noise)
+        self.params = self.base.replace(tau=tau, n_min=n_min)
+        self.proxies = TactileProxies(self.params)
+        self.proxies.set_reference(*self._reference)
+        self._noise = ([], [])
+        logger.info("noise floor: tau=%g grey levels, n_min=%d px from %d frame pairs", tau, n_min, n)
+        return self.params
+
+    def new_episode(self, left: np.ndarray, right: np.ndarray) -> None:
+        """Start a further trial: new no-contact reference, EMA and previous frame cleared."""
+        if not self.started:
+            raise RuntimeError(ERR_NOT_STARTED)
+        self.proxies.set_reference(left, right)
+
+    def add(self, left: np.ndarray, right: np.ndarray, event: str, slip_true: bool, episode: int = 0):
+        """One protocol cycle; returns the ProxyReading. I_ref stays frozen during the protocol."""
+        if not self.started:
+            raise RuntimeError(ERR_NOT_STARTED)
+        reading = self.proxies.update(left, right, refresh_reference=False)
+        self._readings.append(reading)
+        self._events.append(str(event))
+        self._slip.append(bool(slip_true))
+        self._episode.append(int(episode))
+        return reading
+
+    def __len__(self) -> int:
+        return len(self._readings)
+
+    def recording(self) -> CalibrationRecording:
+        """The core's recording of every protocol frame so far."""
+        if not self._readings:
+            raise ValueError(ERR_EMPTY)
+        return CalibrationRecording.from_readings(
+            self._readings, self._events, self._slip, self.params, episode=self._episode, noise=self.noise
+        )
+
+    def close(self) -> None:
+        if self.proxies is not None:
+            self.proxies.close()
+
+
+# ---------------------------------------------------------------------- (b) simulation driver
+@dataclass
+class SimProtocolStats:
+    """What the simulated protocol did (for the report)."""
+
+    episodes: int = 0
+    frames: int = 0
+    noise_frames: int = 0
+    event_frames: dict[str, int] = field(default_factory=dict)
+    slip_frames: int = 0
+    dropped: int = 0
+    unstable: int = 0
+    seeds: list[int] = field(default_factory=list)
+
+
+def _sim_parts(env) -> tuple[Any, Any]:
+    """(TactileSensorModel, MjData) of a MuJoCo env, for extra no-contact renders at reset."""
+    from tactilereflex_gym.sim.tactile import TactileSensorModel
+
+    u = env.unwrapped
+    sensor = data = None
+    for holder in (u, getattr(u, "world", None)):
+        if holder is None:
+            continue
+        for v in vars(holder).values():
+            if sensor is None and isinstance(v, TactileSensorModel):
+                sensor = v
+            if data is None and type(v).__name__ == "MjData":
+                data = v
+    return sensor, data
+
+
+class ScriptedGrasp:
+    """The protocol's gripper commands: close like the reflex's CLOSING state, then hold.
+
+    Closing: the stroke command steps down by ``close_step`` per cycle from the measured stroke at
+    ``effort`` (slower than the reflex's 2 mm, so that the first contact frame samples the onset of
+    contact, which is what f_stop is derived from); once both sensors have been in contact for ``settle_cycles`` cycles, the command is
+    fixed ``squeeze_m`` inside the measured stroke, so the hold is effort-limited (as on the Piper).
+    The arm keeps its pose. Thresholds are not needed for any of this (they are being calibrated).
+    """
+
+    def __init__(self, effort: float = 1200.0, close_step: float = 0.0005, squeeze_m: float = 0.003,
+                 settle_cycles: int = 2) -> None:
+        self.effort = float(effort)
+        self.close_step = float(close_step)
+        self.squeeze_m = float(squeeze_m)
+        self.settle_cycles = int(settle_cycles)
+        self.reset()
+
+    def reset(self) -> None:
+        self.hold_stroke: float | None = None
+        self._dual = 0
+
+    def __call__(self, env, reading) -> np.ndarray:
+        u = env.unwrapped
+        stroke, _ = u.gripper_state()
+        if self.hold_stroke is None:
+            self._dual = self._dual + 1 if reading is not None and reading.dual_contact else 0
+            if self._dual >= self.settle_cycles:
+                self.hold_stroke = max(0.0, stroke - self.squeeze_m)
+        target = self.hold_stroke if self.hold_stroke is not None else max(0.0, stroke - self.close_step)
+        arm = u.home_arm_action() if hasattr(u, "home_arm_action") else np.zeros(6, np.float32)
+        return np.concatenate([np.asarray(arm, np.float32), np.array([target, self.effort], np.float32)])
+
+
+def _episode_steps(env, control_hz: float) -> int | None:
+    timeline = getattr(env.unwrapped, "timeline", None)
+    if not callable(timeline):
+        return None
+    try:
+        end = max(t1 for _, t1, _ in timeline())
+    except (TypeError, ValueError):
+        return None
+    return int(math.ceil(end * control_hz))
+
+
+def drive_sim_protocol(
+    env,
+    recorder: ProtocolRecorder,
+    seeds: Iterable[int],
+    noise_frames: int = 30,
+    policy: Callable | None = None,
+    progress: bool = True,
+    stats: SimProtocolStats | None = None,
+) -> SimProtocolStats:
+    """Run one protocol episode per seed into ``recorder``.
+
+    Before each episode's first step, ``noise_frames`` extra frame pairs are rendered at the reset
+    state (open gripper: no contact), which is what a real operator records before closing. Frames
+    are labelled with ``info["event"]``; the cycles from the first step until the first ``static``
+    frame are labelled ``closing`` (the env's ``none``), which the core uses for f_stop.
+    ``policy(env, last_reading) -> action`` drives the gripper (default :class:`ScriptedGrasp`).
+    """
+    from tqdm.auto import tqdm
+
+    stats = stats or SimProtocolStats()
+    policy = policy if policy is not None else ScriptedGrasp()
+    u = env.unwrapped
+    hz = float(getattr(u, "control_hz", 12.0))
+    for ep, seed in enumerate(seeds):
+        obs, info = env.reset(seed=int(seed))
+        stats.seeds.append(int(seed))
+        sensor, data = _sim_parts(env)
+        first = u.tactile_frames()
+        pairs = [first]
+        if sensor is not None and data is not None:
+            pairs += [sensor.render(data) for _ in range(noise_frames)]
+        if not recorder.started:
+            for left, right in pairs:
+                recorder.add_noise_frame(left, right)
+            recorder.start()
+        else:
+            recorder.new_episode(*first)
+        stats.noise_frames += len(pairs)
+        total = _episode_steps(env, hz)
+        bar = tqdm(total=total, desc=f"calibration episode {ep + 1} (seed {seed})", unit="step",
+                   disable=not progress, leave=False)
+        seen_static = False
+        done = False
+        reading = None
+        if hasattr(policy, "reset"):
+            policy.reset()
+        while not done:
+            obs, _, terminated, truncated, info = env.step(policy(env, reading))
+            done = bool(terminated or truncated)
+            event = str(info.get("event", "none"))
+            seen_static = seen_static or event == "static"
+            label = "closing" if (not seen_static and event == "none") else event
+            left, right = u.tactile_frames()
+            reading = recorder.add(left, right, label, bool(info.get("slip_true", False)), episode=ep)
+            stats.frames += 1
+            stats.event_frames[label] = stats.event_frames.get(label, 0) + 1
+            stats.slip_frames += bool(info.get("slip_true", False))
+            bar.update(1)
+        stats.dropped += bool(info.get("dropped", False))
+        stats.unstable += bool(info.get("physics_unstable", False))
+        bar.close()
+        stats.episodes += 1
+    return stats
+
+
+def run_sim_calibration(
+    cup: str,
+    out_dir: str | Path,
+    episodes: int = 3,
+    seed: int = 0,
+    static_hold_s: float = 40.0,
+    tactile=None,
+    base: ReflexParams | None = None,
+    progress: bool = True,
+    env_kwargs: dict | None = None,
+    effort: float | None = None,
+) -> tuple[CalibrationResult, dict[str, Path]]:
+    """The whole Phase 1 in simulation for one cup: protocol episodes, calibration, reports.
+
+    ``static_hold_s`` per episode (3 x 40 s ~ the paper's 2 min of static hold in total).
+    """
+    if cup not in CUPS:
+        raise ValueError(ERR_UNKNOWN_CUP.format(cup=cup, choices=CUPS))
+    if not (isinstance(episodes, int) and episodes > 0):
+        raise ValueError(ERR_EPISODES.format(value=episodes))
+    import gymnasium
+
+    from tactilereflex_gym.envs.registration import register_envs
+
+    try:
+        register_envs()
+        kwargs = dict(cup=cup, static_hold_s=static_hold_s, **(env_kwargs or {}))
+        if tactile is not None:
+            kwargs["tactile"] = tactile
+        env = gymnasium.make(ENV_ID, **kwargs)
+    except (ImportError, gymnasium.error.Error) as exc:  # pragma: no cover - depends on the install
+        raise RuntimeError(ERR_ENV_MISSING.format(env_id=ENV_ID, exc=exc)) from exc
+    recorder = ProtocolRecorder(base)
+    try:
+        grasp = ScriptedGrasp(effort=HOLD_EFFORT[cup] if effort is None else effort)
+        stats = drive_sim_protocol(env, recorder, [seed + i for i in range(episodes)], policy=grasp,
+                                   progress=progress)
+        recording = recorder.recording()
+    finally:
+        recorder.close()
+        env.close()
+    out = Path(out_dir)
+    meta = {"cup": cup, "episodes": episodes, "seed": seed, "static_hold_s": static_hold_s,
+            "hold_effort": grasp.effort, "close_step_m": grasp.close_step,
+            "source": "simulation", "env": ENV_ID, "stats": stats.__dict__}
+    return calibrate_and_write(recording, out, cup=cup, base=recorder.params, meta=meta)
+
+
+# ---------------------------------------------------------------------- (c) calibrate + report
+@dataclass
+class SeparationRow:
+    source: str
+    weakest: float
+    strongest: float
+    n_events: int
+
+
+def separation_by_source(rec: CalibrationRecording) -> list[SeparationRow]:
+    """Weakest / strongest S_y peak and event count per slip source (the label the slip began in)."""
+    groups: dict[str, list[float]] = {}
+    for a, b, peak in slip_events(rec):
+        if not np.isfinite(peak):
+            continue
+        labels, counts = np.unique(rec.event[a:b], return_counts=True)
+        groups.setdefault(str(labels[np.argmax(counts)]), []).append(peak)
+    order = [s for s in SLIP_SOURCES if s in groups] + sorted(set(groups) - set(SLIP_SOURCES))
+    return [SeparationRow(s, float(min(groups[s])), float(max(groups[s])), len(groups[s])) for s in order]
+
+
+def _f(x: float | None, fmt: str = ".3f") -> str:
+    return "---" if x is None or (isinstance(x, float) and not math.isfinite(x)) else format(x, fmt)
+
+
+def comparison_tables(result: CalibrationResult, rec: CalibrationRecording, cup: str | None) -> str:
+    """Markdown: calibrated thresholds and S_y separation next to the paper's tables."""
+    p = result.params
+    paper = PAPER_THRESHOLDS.get(cup or "", {})
+    lines = [f"## Comparison with the paper ({cup or 'unknown'} cup)", "",
+             "### Thresholds (paper `tab:thresholds`, real MC-Tac sensors)", "",
+             "| parameter | simulation | paper | derived |", "|---|---|---|---|"]
+    for name in ("theta_s", "theta_q", "theta_c", "f_lim", "f_stop"):
+        d = result.derivations.get(name)
+        derived = "yes" if d is not None and d.derived else "no (base value kept)"
+        unit = " px" if name == "theta_c" else ""
+        lines.append(f"| {name} | {getattr(p, name):.4g}{unit} | {_f(paper.get(name), 'g')}{unit} | {derived} |")
+    static_p95 = result.derivations["theta_q"].value
+    sep = PAPER_SY_SEPARATION.get(cup or "", {})
+    lines += ["", "### S_y noise / slip separation (paper `tab:sy_separation`; SNR = weakest slip / noise P95)", "",
+              "| source | noise P95 | slip (min) | slip (max) | SNR | N | paper noise P95 | paper slip (min) | "
+              "paper SNR | paper N |", "|---|---|---|---|---|---|---|---|---|---|"]
+    lines.append(f"| static hold | {static_p95:.3f} | --- | --- | --- | {int((rec.event == 'static').sum())} frames | "
+                 f"{_f(sep.get('noise_p95'))} | --- | --- | --- |")
+    for row in separation_by_source(rec):
+        ref = sep.get(row.source, (None, "---", "---"))
+        lines.append(f"| {row.source} | --- | {row.weakest:.3f} | {row.strongest:.3f} | "
+                     f"{row.weakest / static_p95:.1f}x | {row.n_events} | --- | {_f(ref[0])} | {ref[1]} | {ref[2]} |")
+    ho, ins = result.heldout, result.insample
+    lines += ["", "### theta_s detection", "",
+              "| split | theta_s | TPR | FPR | slip events | non-slip frames |", "|---|---|---|---|---|---|",
+              f"| held-out | {ho.theta_s:.4f} | {_pct(ho.tpr)} | {_pct(ho.fpr)} | {ho.n_events} | {ho.n_frames} |",
+              f"| in-sample | {ins.theta_s:.4f} | {_pct(ins.tpr)} | {_pct(ins.fpr)} | {ins.n_events} | {ins.n_frames} |",
+              "", "Paper: theta_s = 0.20 gives 100% TPR and 0% FPR (>= 100 slip events, ~6500 static frames).", ""]
+    lift = [r for r in separation_by_source(rec) if r.source == "liftoff"]
+    dips = result.samples.get("release_dips", np.array([]))
+    lines += ["### Event response (paper `tab:cross_material`)", "",
+              "| metric | simulation | paper |", "|---|---|---|"]
+    if cup in PAPER_LIFTOFF_PEAKS:
+        lo, hi = PAPER_LIFTOFF_PEAKS[cup]
+        sim = f"{lift[0].weakest:.2f}-{lift[0].strongest:.2f}" if lift else "---"
+        lines.append(f"| liftoff S_y peak | {sim} | {lo:.2f}-{hi:.2f} |")
+        lo, hi = PAPER_RELEASE_DCY[cup]
+        sim = f"{dips.min():.1f} to {dips.max():.1f} px" if dips.size else "---"
+        lines.append(f"| release dC_y | {sim} | {lo:.1f} to {hi:.1f} px |")
+    static = (rec.event == "static") & rec.in_contact.all(axis=1)
+    if static.any():
+        fn = rec.fn_raw[static]
+        area = rec.support[static].astype(float)
+        lines.append(f"| static F_n (L / R mean) | {fn[:, 0].mean():.2f} / {fn[:, 1].mean():.2f} | "
+                     f"{'2-27' if cup == 'soft' else '18-89'} |")
+        ratio_fn = max(fn[:, 0].mean(), fn[:, 1].mean()) / max(min(fn[:, 0].mean(), fn[:, 1].mean()), 1e-9)
+        ratio_a = max(area[:, 0].mean(), area[:, 1].mean()) / max(min(area[:, 0].mean(), area[:, 1].mean()), 1e-9)
+        sy = rec.sy_raw[static]
+        ratio_sy = max(np.percentile(sy[:, 0], 95), np.percentile(sy[:, 1], 95)) / max(
+            min(np.percentile(sy[:, 0], 95), np.percentile(sy[:, 1], 95)), 1e-9)
+        lines.append(f"| L/R asymmetry F_n / area / S_y noise | {ratio_fn:.1f}x / {ratio_a:.1f}x / {ratio_sy:.2f}x | "
+                     f"{'7-10x / 6-8x / ~1x' if cup == 'soft' else '3-4x / 2-3x / ~1x'} |")
+    lines.append("")
+    return "\n".join(lines)
+
+
+def _pct(x: float | None) -> str:
+    return "n/a" if x is None else f"{100 * x:.1f}%"
+
+
+def _comparison_png(result: CalibrationResult, cup: str | None, path: Path) -> Path | None:
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:  # pragma: no cover
+        return None
+    paper = PAPER_THRESHOLDS.get(cup or "")
+    if paper is None:
+        return None
+    names = ["theta_s", "theta_q", "theta_c", "f_lim", "f_stop"]
+    fig, axes = plt.subplots(1, len(names), figsize=(13, 3.2))
+    for ax, name in zip(axes, names, strict=True):
+        vals = [getattr(result.params, name), paper[name]]
+        ax.bar(["sim", "paper"], vals, color=["tab:blue", "0.6"])
+        ax.set_title(name)
+        for i, v in enumerate(vals):
+            ax.text(i, v, f"{v:.3g}", ha="center", va="bottom" if v >= 0 else "top", fontsize=8)
+    fig.suptitle(f"calibrated thresholds vs paper tab:thresholds ({cup} cup)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
+
+
+def calibrate_and_write(
+    recording: CalibrationRecording,
+    out_dir: str | Path,
+    cup: str | None = None,
+    base: ReflexParams | None = None,
+    meta: dict | None = None,
+    **calibrate_kwargs,
+) -> tuple[CalibrationResult, dict[str, Path]]:
+    """Calibrate from ``recording`` and write everything into ``out_dir``.
+
+    Files: params.json (``ReflexParams.load``-able), report.txt / report.md (with the paper
+    comparison appended), calibration.png, comparison.md, comparison.png, recording.npz and
+    protocol.json (``meta``). Raises the core's ``ValueError`` when the data cannot support a
+    threshold (e.g. noise and slip overlap).
+    """
+    out = Path(out_dir)
+    result = calibrate_thresholds(recording, base=base, **calibrate_kwargs)
+    if cup is not None:
+        result.params.notes["cup"] = cup
+    paths = result.write(out)
+    table = comparison_tables(result, recording, cup)
+    paths["comparison"] = out / "comparison.md"
+    paths["comparison"].write_text(f"# Phase 1 calibration vs paper\n\n{table}")
+    with open(paths["markdown"], "a") as fh:
+        fh.write("\n" + table)
+    with open(paths["text"], "a") as fh:
+        fh.write("\n" + table)
+    png = _comparison_png(result, cup, out / "comparison.png")
+    if png is not None:
+        paths["comparison_png"] = png
+    paths["recording"] = recording.save(out / "recording.npz")
+    paths["protocol"] = out / "protocol.json"
+    paths["protocol"].write_text(json.dumps(meta or {}, indent=2, default=str) + "\n")
+    return result, paths

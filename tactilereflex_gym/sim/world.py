@@ -1,0 +1,448 @@
+"""One simulated world (model + data + water) and everything the envs do to it: gripper and arm
+commands, control steps with substeps, external forces, removing the support, and the privileged
+ground truth read back from the contact state.
+
+Quick grasped static hold (for the tactile sensor work)::
+
+    from tactilereflex_gym.sim.world import grasped_hold
+    world = grasped_hold(cup="soft", volume_ml=45.0, effort=1200)   # cup held, support lowered
+    world.model, world.data                                          # mujoco.MjModel / MjData
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable
+
+import mujoco
+import numpy as np
+
+from tactilereflex_gym.sim import conventions as cv
+from tactilereflex_gym.sim import scene
+from tactilereflex_gym.sim.cup import CupSpec, cup_spec
+from tactilereflex_gym.sim.liquid import LiquidModel
+from tactilereflex_gym.sim.piper_arm import JOINT_NAMES
+
+SLIP_SPEED = 0.001
+"""Relative tangential speed of the cup surface over a pad (m/s) above which it counts as slip."""
+CONTACT_MIN_FORCE = 0.05
+"""Normal force (N) above which a pad counts as touching the cup."""
+DROP_DISTANCE = 0.03
+"""Grasp point farther than this from the grip centre (m), with no pad contact: dropped."""
+SUBSTEPS_PER_CHUNK = 6
+"""Physics steps between updates of the water model, the arm target ramp and external forces."""
+SERVO_KI = 40.0
+"""Integral gain (1/s) of the stroke servo: like the gripper firmware, it removes the steady
+position error, so holding the measured stroke keeps the squeeze that produced it."""
+SERVO_I_LIMIT = 0.01
+"""Largest integral correction of the stroke target (m)."""
+SUPPORT_DROP_SPEED = 0.05
+"""Speed (m/s) at which a removed support block moves down, away from the cup."""
+SUPPORT_DROP_DEPTH = 0.04
+
+ERR_BAD_EFFORT = "effort={value!r} must be a finite number of Piper effort counts in [0, 5000]"
+ERR_BAD_STROKE = "stroke={value!r} must be a finite opening in [0, 0.07] m"
+ERR_BAD_ARM = "arm target {value!r} must be 6 finite joint angles (rad)"
+
+ExternalForce = Callable[[float], tuple[np.ndarray, np.ndarray] | None]
+"""t -> (force N world frame, application point in the cup frame m) or None."""
+
+
+def _finite(x) -> bool:
+    return bool(np.all(np.isfinite(np.asarray(x, dtype=float))))
+
+
+class SimWorld:
+    """The MuJoCo scene of one episode family (one cup type); ``reset`` starts a new episode."""
+
+    def __init__(
+        self,
+        cup: str | CupSpec = "soft",
+        volume_ml: float = 0.0,
+        grasp_offset=(0.0, 0.0, 0.0),
+        target_pos=None,
+    ) -> None:
+        self.nominal_spec = cup_spec(cup)
+        self.spec = self.nominal_spec
+        self.grasp_offset = np.asarray(grasp_offset, dtype=float)
+        self.model = scene.build_model(self.spec, volume_ml, grasp_offset, target_pos)
+        self.target_pos = scene.TARGET_POS.copy() if target_pos is None else np.asarray(target_pos, float)
+        self.data = mujoco.MjData(self.model)
+        self.liquid = LiquidModel(self.spec.radius, self.spec.height, volume_ml)
+        m = self.model
+        self._cup_body = m.body(cv.CUP_BODY).id
+        self._liquid_body = m.body(cv.LIQUID_BODY).id
+        self._grip_site = m.site(cv.GRIP_SITE).id
+        self._tactile_sites = [m.site(s).id for s in cv.TACTILE_SITES]
+        self._pad_geoms = [m.geom(g).id for g in cv.PAD_GEOMS]
+        self._grip_act = m.actuator(cv.GRIPPER_ACTUATOR).id
+        self._arm_act = np.array([m.actuator("act_" + n).id for n in JOINT_NAMES])
+        self._arm_qadr = np.array([m.jnt_qposadr[m.joint(n).id] for n in JOINT_NAMES])
+        self._arm_dadr = np.array([m.jnt_dofadr[m.joint(n).id] for n in JOINT_NAMES])
+        self._support_mocap = m.body_mocapid[m.body(cv.SUPPORT_BODY).id]
+        self._stroke_tendon = m.tendon(cv.STROKE_TENDON).id
+        self._object_geoms = {i for i in range(m.ngeom) if m.geom_bodyid[i] in self._cup_subtree()}
+        self._plastic_joints = [
+            m.joint(f"wall_{s}_plastic").id for s in cv.SENSOR_SIDES if _has_joint(m, f"wall_{s}_plastic")
+        ]
+        self._elastic_joints = [
+            m.joint(f"wall_{s}_elastic").id for s in cv.SENSOR_SIDES if _has_joint(m, f"wall_{s}_elastic")
+        ]
+        self._patch_geoms = [m.geom(f"wall_{s}_patch").id for s in cv.SENSOR_SIDES]
+        self._nominal = {
+            "friction": m.geom_friction[self._patch_geoms].copy(),
+            "stiffness": m.jnt_stiffness.copy(),
+            "yield": m.jnt_springyield.copy(),
+            "mass": m.body_mass.copy(),
+        }
+        self._support_home = m.body_pos[m.body(cv.SUPPORT_BODY).id].copy()
+        self.reset()
+
+    # ------------------------------------------------------------------ episode
+    def _cup_subtree(self) -> set[int]:
+        m = self.model
+        out = {self._cup_body}
+        for b in range(m.nbody):
+            p = b
+            while p > 0:
+                if p == self._cup_body:
+                    out.add(b)
+                    break
+                p = m.body_parentid[p]
+        return out
+
+    def apply_spec(self, spec: CupSpec) -> None:
+        """Write a (randomised) cup's mass, friction, wall stiffness and yield into the model.
+        Geometry stays that of the nominal cup (it is compiled into the MJCF)."""
+        m, nom = self.model, self._nominal
+        m.geom_friction[self._patch_geoms, 0] = spec.friction
+        m.geom_friction[self._patch_geoms, 1] = spec.torsional_friction
+        for j in self._elastic_joints:
+            m.jnt_stiffness[j] = spec.wall_stiffness
+        for j in self._plastic_joints:
+            m.jnt_springyield[j] = spec.yield_force / spec.plastic_stiffness if spec.plastic else 0.0
+        scale = spec.mass / self.nominal_spec.mass
+        for b in self._cup_subtree():
+            if b != self._liquid_body:
+                m.body_mass[b] = nom["mass"][b] * scale
+        self.spec = spec
+
+    def reset(self, spec: CupSpec | None = None, volume_ml: float | None = None, stroke: float = 0.07) -> None:
+        """New episode: home pose, open gripper, cup on its support, water refilled."""
+        self.apply_spec(spec or self.nominal_spec)
+        if volume_ml is not None:
+            self.liquid = LiquidModel(self.spec.radius, self.spec.height, volume_ml)
+        self.liquid.reset()
+        m, d = self.model, self.data
+        scene.reset_to_home(m, d, stroke=stroke)
+        d.mocap_pos[self._support_mocap] = self._support_home
+        self.time = 0.0
+        self.support_removed_at: float | None = None
+        self.external_force: ExternalForce | None = None
+        self.arm_target = d.qpos[self._arm_qadr].copy()
+        self.stroke_cmd = stroke
+        self.effort_cmd = 0.0
+        self._servo_i = 0.0
+        self.set_gripper(stroke, 0.0)
+        self.grasp_ref_axis: np.ndarray | None = None
+        self.grasp_ref_pos: np.ndarray | None = None
+        self.ever_grasped = False
+        self.unstable = False
+        self.unstable_reason = ""
+        self._update_liquid(0.0)
+        mujoco.mj_forward(m, d)
+        self._prev_rel = self._cup_in_gripper()
+        self.last = self._measure(dt=1.0)
+
+    # ------------------------------------------------------------------ commands
+    def set_gripper(self, stroke: float, effort: float) -> None:
+        """Stroke position target (m) and effort (counts): a stiff position servo on the opening
+        whose force is clipped to effort * EFFORT_TO_FORCE."""
+        if not (np.isfinite(stroke) and 0.0 <= stroke <= 0.07 + 1e-9):
+            raise ValueError(ERR_BAD_STROKE.format(value=stroke))
+        if not (np.isfinite(effort) and 0.0 <= effort <= 5000.0 + 1e-6):
+            raise ValueError(ERR_BAD_EFFORT.format(value=effort))
+        self.stroke_cmd = float(stroke)
+        self.effort_cmd = float(effort)
+        fmax = self.effort_cmd * scene.EFFORT_TO_FORCE
+        self.model.actuator_forcerange[self._grip_act] = (-fmax, fmax)
+        self._apply_servo()
+
+    def _apply_servo(self) -> None:
+        self.data.ctrl[self._grip_act] = float(np.clip(self.stroke_cmd + self._servo_i, 0.0, 0.07))
+
+    def _integrate_servo(self, dt: float) -> None:
+        d = self.data
+        err = self.stroke_cmd - float(d.ten_length[self._stroke_tendon])
+        fmax = self.effort_cmd * scene.EFFORT_TO_FORCE
+        force = float(d.actuator_force[self._grip_act])
+        # Anti-windup: stop integrating while the force is at its effort limit in that direction.
+        saturated = fmax <= 0.0 or (abs(force) >= 0.98 * fmax and np.sign(force) == np.sign(err))
+        if not saturated:
+            self._servo_i = float(np.clip(self._servo_i + SERVO_KI * err * dt, -SERVO_I_LIMIT, SERVO_I_LIMIT))
+        self._apply_servo()
+
+    def set_arm_target(self, q: np.ndarray) -> None:
+        q = np.asarray(q, dtype=float)
+        if q.shape != (6,) or not _finite(q):
+            raise ValueError(ERR_BAD_ARM.format(value=q))
+        lo, hi = self.model.actuator_ctrlrange[self._arm_act].T
+        self.arm_target = np.clip(q, lo, hi)
+
+    def remove_support(self) -> None:
+        """Start moving the support block down, away from the cup (liftoff by unloading)."""
+        if self.support_removed_at is None:
+            self.support_removed_at = self.time
+
+    # ------------------------------------------------------------------ stepping
+    def step(self, duration: float) -> dict:
+        """Advance ``duration`` s (rounded to whole physics steps); returns the privileged state."""
+        m, d = self.model, self.data
+        n = max(1, int(round(duration / m.opt.timestep)))
+        q0 = d.ctrl[self._arm_act].copy()
+        q1 = self.arm_target
+        done = 0
+        self._prev_rel = self._cup_in_gripper()
+        while done < n and not self.unstable:
+            k = min(SUBSTEPS_PER_CHUNK, n - done)
+            a = (done + k) / n
+            # First-order hold of the arm target over the control period (smooth like a real
+            # joint trajectory streamed at the control rate).
+            d.ctrl[self._arm_act] = q0 + a * (q1 - q0)
+            self._apply_external(self.time)
+            self._move_support()
+            mujoco.mj_step(m, d, nstep=k)
+            done += k
+            self.time += k * m.opt.timestep
+            self._integrate_servo(k * m.opt.timestep)
+            self._update_liquid(k * m.opt.timestep)
+            self._check_stability()
+        self.last = self._measure(dt=n * m.opt.timestep)
+        return self.last
+
+    def _apply_external(self, t: float) -> None:
+        d = self.data
+        d.xfrc_applied[self._cup_body] = 0.0
+        if self.external_force is None:
+            return
+        out = self.external_force(t)
+        if out is None:
+            return
+        force, point_local = out
+        R = d.xmat[self._cup_body].reshape(3, 3)
+        point = d.xpos[self._cup_body] + R @ np.asarray(point_local)
+        com = d.xipos[self._cup_body]
+        d.xfrc_applied[self._cup_body, :3] = force
+        d.xfrc_applied[self._cup_body, 3:] = np.cross(point - com, force)
+
+    def _move_support(self) -> None:
+        if self.support_removed_at is None:
+            return
+        depth = min(SUPPORT_DROP_DEPTH, SUPPORT_DROP_SPEED * (self.time - self.support_removed_at))
+        self.data.mocap_pos[self._support_mocap] = self._support_home - np.array([0.0, 0.0, depth])
+
+    def _update_liquid(self, dt: float) -> None:
+        m, d = self.model, self.data
+        R = d.xmat[self._cup_body].reshape(3, 3)
+        if dt > 0:
+            self.liquid.update(
+                dt,
+                d.xpos[self._cup_body],
+                R,
+                self.target_pos,
+                scene.TARGET_RADIUS,
+                self.target_pos[2] + scene.TARGET_HEIGHT,
+            )
+        m.body_mass[self._liquid_body] = max(self.liquid.mass, 1e-6)
+        m.body_ipos[self._liquid_body] = self.liquid.com(R)
+
+    def _check_stability(self) -> None:
+        d = self.data
+        bad = [w for w in (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQPOS,
+                           mujoco.mjtWarning.mjWARN_BADQVEL) if d.warning[w].number > 0]
+        if bad or not (_finite(d.qpos) and _finite(d.qvel)):
+            self.unstable = True
+            self.unstable_reason = "MuJoCo warning " + ",".join(str(w) for w in bad) if bad else "NaN state"
+
+    # ------------------------------------------------------------------ measurement
+    def gripper_state(self) -> tuple[float, float]:
+        """Measured (stroke m, effort counts): the opening and the servo's actual force."""
+        d = self.data
+        stroke = float(d.ten_length[self._stroke_tendon])
+        effort = abs(float(d.actuator_force[self._grip_act])) / scene.EFFORT_TO_FORCE
+        return stroke, min(effort, 5000.0)
+
+    def arm_qpos(self) -> np.ndarray:
+        return self.data.qpos[self._arm_qadr].copy()
+
+    def cup_axis_and_grasp_point(self) -> tuple[np.ndarray, np.ndarray]:
+        d = self.data
+        R = d.xmat[self._cup_body].reshape(3, 3)
+        return R[:, 2].copy(), d.xpos[self._cup_body] + R[:, 2] * self.spec.grasp_height
+
+    def _cup_in_gripper(self) -> tuple[np.ndarray, np.ndarray]:
+        """Cup grasp point (m) and rotation matrix in the gripper frame."""
+        d = self.data
+        Rg = d.site_xmat[self._grip_site].reshape(3, 3)
+        Rc = d.xmat[self._cup_body].reshape(3, 3)
+        _, gp = self.cup_axis_and_grasp_point()
+        return Rg.T @ (gp - d.site_xpos[self._grip_site]), Rg.T @ Rc
+
+    def pad_contacts(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Per pad: normal force (N), tangential force (N) and force-weighted contact point in
+        the tactile site frame (m, x/y; 0 without contact, see ``pad_contact``)."""
+        m, d = self.model, self.data
+        fn = np.zeros(2)
+        ft = np.zeros((2, 3))
+        cop = np.zeros((2, 3))
+        f6 = np.zeros(6)
+        for k in range(d.ncon):
+            c = d.contact[k]
+            for i, g in enumerate(self._pad_geoms):
+                other = c.geom2 if c.geom1 == g else c.geom1 if c.geom2 == g else -1
+                if other < 0 or other not in self._object_geoms:
+                    continue
+                mujoco.mj_contactForce(m, d, k, f6)
+                frame = c.frame.reshape(3, 3)  # rows: normal, tangent1, tangent2 (world)
+                fworld = frame.T @ f6[:3]
+                fn[i] += f6[0]
+                ft[i] += fworld - frame[0] * f6[0]
+                cop[i] += f6[0] * c.pos
+        out_cop = np.zeros((2, 2))
+        for i, s in enumerate(self._tactile_sites):
+            if fn[i] > 1e-6:
+                p = cop[i] / fn[i]
+                R = d.site_xmat[s].reshape(3, 3)
+                out_cop[i] = (R.T @ (p - d.site_xpos[s]))[:2]
+        return fn, np.linalg.norm(ft, axis=1), out_cop
+
+    def permanent_set_mm(self) -> float:
+        """Largest plastic set of the two wall patches (mm); 0 for a rigid cup."""
+        m, d = self.model, self.data
+        vals = [abs(float(d.plastic[m.jnt_plasticadr[j]])) for j in self._plastic_joints if m.jnt_plasticadr[j] >= 0]
+        return 1000.0 * max(vals, default=0.0)
+
+    def _measure(self, dt: float) -> dict:
+        d = self.data
+        fn, ft, cop = self.pad_contacts()
+        rel_p, rel_R = self._cup_in_gripper()
+        prev_p, prev_R = self._prev_rel
+        # Relative motion of the cup surface over each gel: translation of the grasp point plus
+        # rotation times the gel half-size, tangential to the pad (normal motion is squeeze).
+        dR = rel_R @ prev_R.T
+        ang = math.acos(max(-1.0, min(1.0, (np.trace(dR) - 1) / 2)))
+        dp = rel_p - prev_p
+        tangential = math.hypot(dp[0], dp[2])  # gripper y is the pads' normal
+        slip_speed = (tangential + ang * max(cv.GEL_HALF_SIZE)) / dt
+        touching = fn > CONTACT_MIN_FORCE
+        if touching.all() and self.grasp_ref_axis is None:
+            self.grasp_ref_axis = rel_R[:, 2].copy()
+            self.grasp_ref_pos = rel_p.copy()
+            self.ever_grasped = True
+        if not touching.any():
+            self.grasp_ref_axis = None
+        drift = 0.0
+        if self.grasp_ref_axis is not None:
+            cosang = float(np.clip(np.dot(self.grasp_ref_axis, rel_R[:, 2]), -1.0, 1.0))
+            drift = math.degrees(math.acos(cosang))
+        pset = self.permanent_set_mm()
+        dropped = bool(self.ever_grasped and not touching.any() and np.linalg.norm(rel_p) > DROP_DISTANCE)
+        stroke, effort = self.gripper_state()
+        return {
+            "time": self.time,
+            "pad_normal_force": fn,
+            "pad_tangential_force": ft,
+            "pad_cop_m": cop,
+            "pad_contact": touching.copy(),
+            "cup_pos_in_gripper": rel_p,
+            "drift_angle_deg": drift,
+            "slip_speed": float(slip_speed),
+            "slip": bool(touching.any() and slip_speed > SLIP_SPEED),
+            "permanent_set_mm": pset,
+            "deformed": bool(pset >= self.spec.deform_threshold_mm),
+            "dropped": dropped,
+            "water_poured_ml": self.liquid.tally.poured_ml,
+            "water_spilled_ml": self.liquid.tally.spilled_ml,
+            "water_remaining_ml": self.liquid.remaining_ml,
+            "physics_unstable": self.unstable,
+            "unstable_reason": self.unstable_reason,
+            "measured_stroke": stroke,
+            "measured_effort": effort,
+            "cup_height": float(d.xpos[self._cup_body][2]),
+        }
+
+    # ------------------------------------------------------------------ state
+    def get_state(self) -> dict:
+        """Everything needed to continue this episode bit-identically (for pickling)."""
+        m, d = self.model, self.data
+        spec_state = _STATE_SPEC
+        buf = np.empty(mujoco.mj_stateSize(m, spec_state))
+        mujoco.mj_getState(m, d, buf, spec_state)
+        return {
+            "physics": buf,
+            "spec": dataclasses.asdict(self.spec),
+            "liquid": (self.liquid.initial_ml, self.liquid.volume, self.liquid.tally.poured_ml,
+                       self.liquid.tally.spilled_ml),
+            "time": self.time,
+            "support_removed_at": self.support_removed_at,
+            "arm_target": self.arm_target.copy(),
+            "grip": (self.stroke_cmd, self.effort_cmd, self._servo_i),
+            "grasp_ref": (self.grasp_ref_axis, self.grasp_ref_pos, self.ever_grasped),
+            "unstable": (self.unstable, self.unstable_reason),
+            "liquid_inertial": (float(m.body_mass[self._liquid_body]), m.body_ipos[self._liquid_body].copy()),
+        }
+
+    def set_state(self, st: dict) -> None:
+        m, d = self.model, self.data
+        self.apply_spec(CupSpec(**st["spec"]))
+        init_ml, vol, poured, spilled = st["liquid"]
+        self.liquid = LiquidModel(self.spec.radius, self.spec.height, init_ml)
+        self.liquid.volume, self.liquid.tally.poured_ml, self.liquid.tally.spilled_ml = vol, poured, spilled
+        mujoco.mj_resetData(m, d)
+        mujoco.mj_setState(m, d, st["physics"], _STATE_SPEC)
+        self.time = st["time"]
+        self.support_removed_at = st["support_removed_at"]
+        self.arm_target = st["arm_target"]
+        self._servo_i = st["grip"][2]
+        self.set_gripper(*st["grip"][:2])
+        self.grasp_ref_axis, self.grasp_ref_pos, self.ever_grasped = st["grasp_ref"]
+        self.unstable, self.unstable_reason = st["unstable"]
+        self.external_force = None
+        m.body_mass[self._liquid_body], m.body_ipos[self._liquid_body] = st["liquid_inertial"]
+        mujoco.mj_forward(m, d)
+        # mj_forward ran the solver and moved its warm start: restore it so the next step is
+        # bit-identical to the original episode's.
+        mujoco.mj_setState(m, d, st["physics"], _STATE_SPEC)
+        self._prev_rel = self._cup_in_gripper()
+        self.last = self._measure(dt=1.0)
+
+
+_STATE_SPEC = int(mujoco.mjtState.mjSTATE_INTEGRATION) | int(mujoco.mjtState.mjSTATE_WARMSTART) | int(
+    mujoco.mjtState.mjSTATE_PLASTIC
+)
+
+
+def _has_joint(m: mujoco.MjModel, name: str) -> bool:
+    return mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, name) >= 0
+
+
+def grasped_hold(
+    cup: str | CupSpec = "soft",
+    volume_ml: float = 45.0,
+    effort: float = 1200.0,
+    remove_support: bool = True,
+    settle_s: float = 1.0,
+) -> SimWorld:
+    """A world with the cup statically held: close at ``effort`` until the pads stop, hold the
+    measured stroke (as the reflex does), then (optionally) lower the support block away."""
+    w = SimWorld(cup, volume_ml)
+    outer = 2 * (w.spec.radius + scene.WALL_THICK)
+    w.set_gripper(max(outer - 0.01, 0.0), effort)
+    w.step(0.6)
+    w.set_gripper(w.gripper_state()[0], effort)
+    w.step(0.2)
+    if remove_support:
+        w.remove_support()
+    w.step(settle_s)
+    return w

@@ -1,0 +1,198 @@
+"""Phase 1 runner: recorder, simulated protocol driver, calibrate_and_write and the CLI (issue 4).
+
+A small protocol env on the tactile test scene stands in for CalibrationProtocol-v0, so these
+tests exercise the runner end to end without the full Piper scene.
+"""
+
+from __future__ import annotations
+
+import sys
+import types
+
+import gymnasium
+import mujoco
+import numpy as np
+import pytest
+
+from tactilereflex_gym.cli import main as cli_main
+from tactilereflex_gym.experiments import phase1_calibration as ph1
+from tactilereflex_gym.reflex import ReflexParams
+from tactilereflex_gym.reflex.calibration import CalibrationRecording
+from tactilereflex_gym.sim.tactile import TactileConfig, TactileSensorModel
+from tactilereflex_gym.sim.tactile_testscene import build_test_scene
+
+HZ = 12.0
+SLIP_SPEED = 0.001  # m/s, the sim envs' slip label
+
+
+class StubProtocolEnv(gymnasium.Env):
+    """Closing, static hold, liftoff, push, press-release on the test scene, labelled like the env."""
+
+    metadata = {"render_modes": []}
+    control_hz = HZ
+
+    def __init__(self, cup="soft", static_hold_s=10.0, tactile=None, press_n=2.0):
+        self.static_hold_s = static_hold_s
+        self.press_n = press_n
+        self.model, self.data = build_test_scene(mass=0.05 if cup == "soft" else 0.1)
+        self.sensor = TactileSensorModel(self.model, tactile or TactileConfig(width=320, height=240))
+        self.action_space = gymnasium.spaces.Box(-1, 1, (8,), np.float32)
+        self.observation_space = gymnasium.spaces.Box(0, 255, (1,), np.uint8)
+        self._support = self.model.geom("support").id
+        self._cup = self.model.body("cup").id
+        s = static_hold_s
+        # each disturbance is followed by a "settle" phase (the gel relaxes): not static, not slip;
+        # the press lasts long enough (~4 s) for the slow CoP reference (alpha_bg) to follow it
+        plan = [("none", 0.5), ("static", s), ("liftoff", 0.5), ("settle", 0.7), ("static", 1.0),
+                ("push", 0.3), ("settle", 0.7), ("static", 1.0), ("press", 4.0), ("release", 0.5),
+                ("settle", 0.7), ("static", 1.0)]
+        self._timeline, t = [], 0.0
+        for event, duration in plan:
+            self._timeline.append((t, t + duration, event))
+            t += duration
+
+    def timeline(self):
+        return list(self._timeline)
+
+    def tactile_frames(self):
+        return self._frames
+
+    def gripper_state(self):
+        return 0.05, 0.0
+
+    def reset(self, seed=None, options=None):
+        super().reset(seed=seed)
+        mujoco.mj_resetData(self.model, self.data)
+        self.model.geom_contype[self._support] = 1
+        self.model.geom_conaffinity[self._support] = 1
+        mujoco.mj_forward(self.model, self.data)
+        self.sensor.reset(self.np_random)
+        self._frames = self.sensor.render(self.data)
+        self.t = 0.0
+        return np.zeros(1, np.uint8), {}
+
+    def _event(self):
+        for a, b, e in self._timeline:
+            if a <= self.t < b:
+                return e
+        return "done"
+
+    def _since(self, event):
+        starts = [a for a, b, e in self._timeline if e == event and a <= self.t < b]
+        return self.t - starts[0] if starts else np.inf
+
+    def step(self, action):
+        event = self._event()
+        d = self.data
+        d.ctrl[:] = 3.0
+        d.xfrc_applied[self._cup] = 0.0
+        if event == "liftoff":
+            self.model.geom_contype[self._support] = 0
+            self.model.geom_conaffinity[self._support] = 0
+        elif event == "push":
+            d.xfrc_applied[self._cup, 2] = -1.5
+        elif event == "press":
+            d.xfrc_applied[self._cup, 2] = -self.press_n
+        z0 = d.xpos[self._cup, 2]
+        for _ in range(int(round(1 / HZ / self.model.opt.timestep))):
+            mujoco.mj_step(self.model, d)
+        self.t += 1 / HZ
+        speed = abs(d.xpos[self._cup, 2] - z0) * HZ
+        self._frames = self.sensor.render(d)
+        # like the paper's operator labels: the onset of a liftoff or push is a slip event, and so
+        # is any frame where the cup really moves against the pads
+        onset = event in ("liftoff", "push") and self._since(event) < 3 / HZ
+        info = {"event": event, "slip_true": bool(onset or speed > SLIP_SPEED), "dropped": False}
+        return np.zeros(1, np.uint8), 0.0, self._event() == "done", False, info
+
+
+@pytest.fixture(scope="module")
+def recorded():
+    env = StubProtocolEnv()
+    rec = ph1.ProtocolRecorder(ReflexParams())
+    stats = ph1.drive_sim_protocol(env, rec, seeds=[0], progress=False)
+    recording = rec.recording()
+    rec.close()
+    return recording, stats, rec.params
+
+
+def test_recorder_refuses_frames_before_the_noise_floor():
+    rec = ph1.ProtocolRecorder()
+    frame = np.zeros((120, 160), np.uint8)
+    with pytest.raises(RuntimeError, match="start"):
+        rec.add(frame, frame, "static", False)
+    with pytest.raises(ValueError, match="no-contact frame"):
+        rec.start()
+    assert "no-contact" in ph1.ERR_NO_NOISE and "start()" in ph1.ERR_NOT_STARTED
+
+
+def test_driver_records_labelled_frames_and_a_noise_floor(recorded):
+    recording, stats, params = recorded
+    assert isinstance(recording, CalibrationRecording)
+    assert len(recording) == stats.frames
+    assert stats.noise_frames >= ph1.MIN_NOISE_FRAMES
+    labels = set(recording.event)
+    assert {"closing", "static", "liftoff", "push", "press", "release"} <= labels
+    assert params.tau > 0 and params.n_min >= params.morph_kernel**2
+    assert recording.tau == params.tau and recording.n_min == params.n_min
+    assert recording.slip_true.any() and not recording.slip_true[recording.event == "closing"].all()
+
+
+def test_calibrate_and_write_produces_loadable_params_and_paper_comparison(recorded, tmp_path):
+    recording, _, params = recorded
+    result, paths = ph1.calibrate_and_write(recording, tmp_path, cup="soft", base=params, meta={"cup": "soft"})
+    for key in ("params", "text", "markdown", "png", "comparison", "comparison_png", "recording", "protocol"):
+        assert paths[key].is_file(), key
+    loaded = ReflexParams.load(paths["params"])
+    for name in ("theta_s", "theta_q", "theta_c", "f_lim", "f_stop", "tau", "n_min"):
+        assert getattr(loaded, name) == pytest.approx(getattr(result.params, name))
+    # the slip threshold sits between the static noise ceiling and the weakest slip
+    static_sy = result.samples["static_sy"]
+    assert np.percentile(static_sy, 99.9) <= loaded.theta_s <= min(result.samples["slip_peaks"])
+    text = paths["comparison"].read_text()
+    assert "tab:thresholds" in text and "tab:sy_separation" in text
+    assert "| theta_s |" in text and "0.112" in text  # paper's soft noise P95 next to ours
+    assert "held-out" in paths["markdown"].read_text()
+    assert result.heldout.n_events + result.insample.n_events > 0
+
+
+def test_separation_rows_group_slips_by_source(recorded):
+    recording, _, _ = recorded
+    rows = ph1.separation_by_source(recording)
+    assert rows and all(r.weakest <= r.strongest and r.n_events >= 1 for r in rows)
+    assert sum(r.n_events for r in rows) == len(ph1.slip_events(recording))
+
+
+def test_cli_runs_the_sim_protocol(tmp_path, monkeypatch):
+    env_id = "TactileReflexTest/StubProtocol-v0"
+    if env_id not in gymnasium.registry:
+        gymnasium.register(env_id, entry_point=StubProtocolEnv)
+    monkeypatch.setattr(ph1, "ENV_ID", env_id)
+    out = tmp_path / "calib"
+    rc = cli_main(["calibrate", "--cup", "hard", "--out", str(out), "--episodes", "2", "--static-hold-s", "5",
+                   "--resolution", "320x240", "--no-progress"])
+    assert rc == 0
+    params = ReflexParams.load(out / "params.json")
+    assert params.notes["cup"] == "hard"
+    assert "hard cup" in (out / "comparison.md").read_text()
+
+
+def test_cli_rejects_a_bad_resolution(capsys):
+    with pytest.raises(SystemExit):
+        cli_main(["calibrate", "--out", "x", "--resolution", "640by480"])
+    assert "640x480" in capsys.readouterr().err
+
+
+def test_cli_real_delegates_to_the_hardware_module(monkeypatch, tmp_path):
+    seen = {}
+    fake = types.ModuleType("tactilereflex_gym.hardware.real_calibration")
+
+    def run_real_calibration(args):
+        seen.update(vars(args))
+        return 0
+
+    fake.run_real_calibration = run_real_calibration
+    monkeypatch.setitem(sys.modules, "tactilereflex_gym.hardware.real_calibration", fake)
+    rc = cli_main(["calibrate", "--real", "--cup", "soft", "--out", str(tmp_path), "--can-channel", "can1",
+                   "--cameras", "2", "3"])
+    assert rc == 0 and seen["can_channel"] == "can1" and seen["cameras"] == [2, 3]

@@ -1,0 +1,91 @@
+"""Tactile frame sources: OpenCV capture thread, playback, garbage classification, bad input."""
+
+import time
+
+import cv2
+import numpy as np
+import pytest
+
+from tactilereflex_gym.hardware.cameras import OpenCVCamera, TactilePair, make_frame_source
+from tactilereflex_gym.hardware.frames import PlaybackSource, RenderedSource
+from tactilereflex_gym.hardware.testing import leaked_threads, live_threads
+
+
+@pytest.fixture
+def no_leaks():
+    before = live_threads()
+    yield
+    assert leaked_threads(before) == []
+
+
+@pytest.fixture
+def video(tmp_path):
+    path = tmp_path / "tactile.avi"
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 30.0, (64, 48))
+    assert writer.isOpened()
+    rng = np.random.default_rng(0)
+    for _ in range(12):
+        writer.write(rng.integers(60, 200, size=(48, 64, 3), dtype=np.uint8))
+    writer.release()
+    return path
+
+
+def test_opencv_camera_thread_gives_gray_timestamped_frames(no_leaks, video):
+    cam = OpenCVCamera("left", str(video), shape=(48, 64))
+    with cam:
+        time.sleep(0.05)
+        f = cam.latest()
+        assert f.image.shape == (48, 64) and f.image.dtype == np.uint8
+        assert 0 <= time.monotonic() - f.t < 1.0 and f.seq >= 1
+    assert cam._cap is None  # released on stop
+
+
+def test_playback_paces_and_loops(no_leaks, video):
+    src = make_frame_source(str(video), "right", (48, 64))
+    assert isinstance(src, PlaybackSource)
+    with src:
+        time.sleep(0.6)
+        n = src.n_frames
+        h = src.health()
+    assert 12 <= n <= 24, n  # ~30 fps, looping over the 12 recorded frames
+    assert h.garbage is None and h.age < 0.1 and h.unchanged_s < 0.1
+
+
+def test_routing_of_camera_specs(tmp_path):
+    assert isinstance(make_frame_source(2, "left", (48, 64)), OpenCVCamera)
+    assert isinstance(make_frame_source("3", "left", (48, 64)), OpenCVCamera)
+    assert isinstance(make_frame_source("/dev/video7", "left", (48, 64)), OpenCVCamera)
+    np.save(tmp_path / "f.npy", np.full((3, 48, 64), 100, np.uint8))
+    assert isinstance(make_frame_source(tmp_path / "f.npy", "left", (48, 64)), PlaybackSource)
+    own = RenderedSource("left", lambda t: np.zeros((48, 64), np.uint8))
+    assert make_frame_source(own, "left", (48, 64)) is own
+
+
+@pytest.mark.parametrize("img,why", [
+    (np.full((48, 64), 3, np.uint8), "all black"),
+    (np.full((48, 64), 250, np.uint8), "saturated"),
+    (np.full((24, 64), 100, np.uint8), "frame size"),
+])
+def test_garbage_frames_are_classified(img, why):
+    src = PlaybackSource("left", [np.full((48, 64), 100, np.uint8)], shape=(48, 64))
+    assert why in src._classify(img)
+    assert src._classify(np.random.default_rng(0).integers(50, 150, (48, 64), dtype=np.uint8)) is None
+
+
+def test_missing_camera_index_is_a_clear_error(no_leaks):
+    cam = OpenCVCamera("left", 97, shape=(48, 64))
+    with pytest.raises(RuntimeError, match=r"cannot open the left tactile camera 97.*ls /dev/video\*"):
+        cam.start()
+
+
+def test_pair_skew_and_stop(no_leaks):
+    rng = np.random.default_rng(1)
+    frames = rng.integers(50, 150, (4, 48, 64), dtype=np.uint8)
+    pair = TactilePair(PlaybackSource("left", frames), PlaybackSource("right", frames), sync_tolerance=0.05)
+    pair.start()
+    try:
+        time.sleep(0.1)
+        assert pair.skew() < 0.05
+        assert [h.name for h in pair.health()] == ["left", "right"]
+    finally:
+        pair.stop()

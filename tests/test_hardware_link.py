@@ -1,0 +1,110 @@
+"""The real piper_sdk against the simulated Piper node on python-can's virtual bus."""
+
+import time
+
+import numpy as np
+import pytest
+
+from tactilereflex_gym.hardware import protocol as P
+from tactilereflex_gym.hardware.grasp_scene import wait_until
+from tactilereflex_gym.hardware.piper_link import CAN_UP_HINT, PiperLink
+from tactilereflex_gym.hardware.sim_node import SimulatedPiperNode
+from tactilereflex_gym.hardware.testing import leaked_threads, live_threads, sdk_singletons, unique_channel
+
+
+@pytest.fixture
+def no_leaks():
+    before = live_threads()
+    yield
+    assert leaked_threads(before) == []
+    assert sdk_singletons() == []
+
+
+@pytest.fixture
+def node_link(no_leaks):
+    ch = unique_channel("link")
+    node = SimulatedPiperNode(ch, object_width=0.04).start()
+    link = PiperLink(ch, "virtual")
+    try:
+        yield node, link
+    finally:
+        link.disconnect()
+        node.stop()
+
+
+def test_connect_enable_disconnect(node_link):
+    node, link = node_link
+    link.connect()
+    assert link.connected and not node.snapshot().arm_enabled
+    link.enable()
+    s = node.snapshot()
+    assert s.arm_enabled and s.gripper_enabled and (s.ctrl_mode, s.move_mode) == (0x01, 0x01)
+    assert s.effort_cmd == 0  # enabling never squeezes
+    link.disconnect()
+    assert not link.connected and sdk_singletons() == []
+    link.connect()  # a second connect on the same channel works after a clean disconnect
+    assert link.health().feedback_age < 0.1
+
+
+def test_commands_reach_the_node_with_sdk_encoding(node_link):
+    node, link = node_link
+    link.connect()
+    link.enable()
+    n = node.snapshot().n_gripper_cmds
+    link.send_joints(np.array([0.1, 0.5, -0.5, 0.0, 0.2, -0.3]))
+    link.send_gripper(0.0305, 1234.6)
+    assert wait_until(lambda: node.snapshot().n_gripper_cmds > n, 1.0)
+    s = node.snapshot()
+    assert s.last_joint_cmd_raw == (5730, 28648, -28648, 0, 11459, -17189)  # 0.001 deg
+    assert s.last_gripper_cmd_raw == (30500, 1235, P.GRIPPER_CODE_ENABLE, 0)  # 0.001 mm, counts, enable
+
+
+def test_feedback_and_stall_report_commanded_effort(node_link):
+    node, link = node_link
+    link.connect()
+    link.enable()
+    link.send_joints(np.array([0.2, 0.4, -0.4, 0.0, 0.0, 0.0]))
+    link.send_gripper(0.0, 1500)  # close on the 40 mm object
+    assert wait_until(lambda: node.snapshot().stalled and abs(link.feedback().q[0] - 0.2) < 1e-3, 2.0)
+    time.sleep(0.02)
+    fb = link.feedback()
+    assert fb.effort == 1500
+    assert fb.stroke == pytest.approx(0.04, abs=1e-3)
+    np.testing.assert_allclose(fb.q, [0.2, 0.4, -0.4, 0, 0, 0], atol=1e-4)
+    h = link.health()
+    assert h.gripper_stalled and h.gripper_enabled and h.feedback_age < 0.1 and h.malformed_frames == 0
+
+
+def test_no_node_on_channel_names_what_to_check(no_leaks):
+    ch = unique_channel("dead")
+    link = PiperLink(ch, "virtual", connect_timeout=0.2)
+    with pytest.raises(ConnectionError) as err:
+        link.connect()
+    msg = str(err.value)
+    assert ch in msg and CAN_UP_HINT.format(channel=ch) in msg and "powered" in msg
+    assert not link.connected
+
+
+def test_missing_socketcan_interface_names_ip_link(no_leaks):
+    link = PiperLink("trnocan9", "socketcan")
+    with pytest.raises(ConnectionError) as err:
+        link.connect()
+    msg = str(err.value)
+    assert "trnocan9" in msg and "ip link set trnocan9 up type can bitrate 1000000" in msg and "wiring" in msg
+
+
+def test_commands_refused_when_latched(node_link):
+    node, link = node_link
+    link.connect()
+    link.enable()
+    link.send_gripper(0.0, 2000)
+    assert wait_until(lambda: node.snapshot().stalled, 2.0)
+    n = node.snapshot().n_gripper_cmds
+    stroke, effort = link.safe_hold("test")
+    assert effort <= 2000 and stroke == pytest.approx(0.04, abs=1e-3)
+    with pytest.raises(RuntimeError, match="latched in safe hold"):
+        link.send_gripper(0.0, 5000)
+    with pytest.raises(RuntimeError, match="latched in safe hold"):
+        link.send_joints(np.zeros(6))
+    assert wait_until(lambda: node.snapshot().n_gripper_cmds == n + 1, 1.0)
+    assert node.snapshot().last_gripper_cmd_raw[1] <= 2000

@@ -1,0 +1,43 @@
+"""The example scripts end to end on the contract stub (record -> BC -> evaluation; train -> compare)."""
+
+from __future__ import annotations
+
+import json
+import runpy
+import sys
+from pathlib import Path
+
+import pytest
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+
+
+def _run(script: str, *argv: str) -> None:
+    old = sys.argv
+    sys.argv = [script, *argv]
+    try:
+        with pytest.raises(SystemExit) as exc:
+            runpy.run_path(str(EXAMPLES / script), run_name="__main__")
+        assert exc.value.code == 0
+    finally:
+        sys.argv = old
+
+
+def test_record_then_bc(tmp_path, capsys):
+    data = tmp_path / "demos"
+    _run("record_demos.py", "--out", str(data), "--env-id", "stub", "--episodes", "2",
+         "--dataset-id", "tactilereflex/stub-v0")  # fmt: skip
+    assert "recorded 2 episodes" in capsys.readouterr().out
+    _run("train_bc.py", "--data", str(data), "--dataset-id", "tactilereflex/stub-v0", "--epochs", "1",
+         "--eval-episodes", "1", "--out", str(tmp_path / "bc"))  # fmt: skip
+    report = json.loads((tmp_path / "bc" / "bc_report.json").read_text())
+    assert len(report["losses"]) == 1 and 0.0 <= report["eval"]["success_rate"] <= 1.0
+
+
+def test_train_pour_cli_and_compare(tmp_path, capsys):
+    run = tmp_path / "run"
+    _run("train_pour.py", "--env-id", "stub", "--total-timesteps", "128", "--n-steps", "64", "--n-envs", "1",
+         "--eval-freq", "64", "--eval-episodes", "1", "--no-progress", "--out", str(run))  # fmt: skip
+    _run("train_pour.py", "--compare", str(run), "--png", str(tmp_path / "c.png"))
+    assert (tmp_path / "c.png").is_file()
+    assert '"run": "run"' in capsys.readouterr().out

@@ -1,0 +1,69 @@
+"""The TactileReflexWrapper on PiperEnv in dry-run mode (SDK, virtual CAN, threads, watchdog),
+and the hardware calibration protocol driven by scripted prompts."""
+
+import argparse
+import json
+
+import pytest
+
+from tactilereflex_gym.hardware.dry_run import run_dry_run
+from tactilereflex_gym.hardware.real_calibration import run_real_calibration
+from tactilereflex_gym.hardware.testing import leaked_threads, live_threads, sdk_singletons
+from tactilereflex_gym.hardware.watchdog import WatchdogConfig
+
+# Liveness timing is tested in test_hardware_watchdog.py; here a loaded CI core must not end the
+# grasp early, so the liveness limits are relaxed (every other check stays as in production).
+RELAXED = WatchdogConfig(stale_s=0.5, camera_stale_s=0.5, camera_frozen_s=0.5)
+
+
+@pytest.fixture
+def no_leaks():
+    before = live_threads()
+    yield
+    assert leaked_threads(before) == []
+    assert sdk_singletons() == []
+
+
+def test_reflex_holds_the_grasp_that_fixed_effort_drops(no_leaks):
+    lines = []
+    held = run_dry_run(duration_s=4.0, lift_s=2.0, reflex=True, say=lines.append, env_kwargs={"watchdog": RELAXED})
+    assert held.fault is None, held.fault
+    assert [s for _, s in held.states][-2:] == ["CLOSING", "HOLDING"]
+    assert held.fired.get("slip", 0) >= 1 and held.effort_max > 1200  # the weight made it slip, it tightened
+    assert held.held and not held.dropped
+    assert any("grasp held" in line for line in lines)
+    passthrough = run_dry_run(duration_s=4.0, lift_s=2.0, reflex=False, say=lambda s: None,
+                              env_kwargs={"watchdog": RELAXED})
+    assert passthrough.fault is None
+    assert passthrough.dropped and passthrough.effort_max == 1200  # same script, nominal effort only
+
+
+def test_cli_dry_run_exit_code(no_leaks, capsys):
+    from tactilereflex_gym.cli import main
+
+    assert main(["real", "--dry-run", "--duration", "3", "--lift-s", "1.8"]) == 0
+    out = capsys.readouterr().out
+    assert "simulated Piper" in out and "reflex -> HOLDING" in out
+
+
+def test_real_cli_refuses_to_move_without_yes(capsys):
+    from tactilereflex_gym.cli import main
+
+    assert main(["real"]) == 2
+    assert "--yes" in capsys.readouterr().out
+
+
+def test_calibration_protocol_with_scripted_prompts(no_leaks, tmp_path):
+    seen = []
+    args = argparse.Namespace(dry_run=True, out=str(tmp_path), static_s=4.5, control_hz=24.0, unloads=2, presses=1,
+                              noise_s=1.0, unload_window_s=1.0, press_window_s=1.0, tactile_size=(120, 160))
+    with pytest.warns(UserWarning, match="record longer"):  # few samples for P99.9: the core says so
+        assert run_real_calibration(args, say=seen.append, watchdog=RELAXED) == 0
+    params = json.loads((tmp_path / "params.json").read_text())
+    assert (tmp_path / "report.txt").is_file() and (tmp_path / "recording.npz").is_file()
+    assert params["tau"] > 0 and params["theta_s"] > 0 and params["f_stop"] < params["f_lim"]
+    report = (tmp_path / "report.txt").read_text()
+    assert "TPR 100.0% (2/2 slip events)" in report  # both support removals seen as slips
+    text = "\n".join(seen)
+    assert "static hold" in text and "Fn L/R" in text  # progress with live proxy readout
+    assert "REMOVE the support" in text and "[dry run: done automatically]" in text

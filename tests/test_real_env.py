@@ -1,0 +1,166 @@
+"""PiperEnv: shared spaces and contract, units and clipping, lifecycle, bad input."""
+
+import time
+
+import gymnasium
+import numpy as np
+import pytest
+
+from tactilereflex_gym.contract import GripperTactileContract, missing_contract_parts
+from tactilereflex_gym.envs.piper_env import ERR_ARM_MODE, PiperEnv
+from tactilereflex_gym.hardware.cameras import ERR_CAMERA_OPEN
+from tactilereflex_gym.hardware.frames import PlaybackSource
+from tactilereflex_gym.hardware.grasp_scene import wait_until
+from tactilereflex_gym.hardware.piper_link import CAN_UP_HINT
+from tactilereflex_gym.hardware.testing import (
+    leaked_threads,
+    live_threads,
+    sdk_singletons,
+    simulated_env,
+    unique_channel,
+)
+from tactilereflex_gym.hardware.units import PIPER_JOINT_LIMITS_RAD
+
+
+@pytest.fixture
+def no_leaks():
+    before = live_threads()
+    yield
+    assert leaked_threads(before) == []
+    assert sdk_singletons() == []
+
+
+def _noise_frames(shape, n=8, seed=0):
+    rng = np.random.default_rng(seed)
+    return rng.integers(90, 130, size=(n, *shape), dtype=np.uint8)
+
+
+def test_spaces_and_contract_match_docs():
+    env = PiperEnv(cameras=(PlaybackSource("l", _noise_frames((48, 64))), PlaybackSource("r", _noise_frames((48, 64)))),
+                   tactile_size=(48, 64), policy_tactile_size=(24, 32))
+    assert missing_contract_parts(env) == []
+    assert isinstance(env.gripper_tactile_contract, GripperTactileContract)
+    a = env.action_space
+    assert isinstance(a, gymnasium.spaces.Box) and a.shape == (8,) and a.dtype == np.float32
+    np.testing.assert_allclose(a.low[:6], np.asarray(PIPER_JOINT_LIMITS_RAD)[:, 0], rtol=1e-6)
+    assert (a.low[6], a.high[6], a.low[7], a.high[7]) == (0.0, np.float32(0.07), 0.0, 5000.0)
+    o = env.observation_space
+    assert set(o.spaces) == {"arm_qpos", "gripper", "tactile"}
+    assert o["tactile"].shape == (2, 24, 32) and o["tactile"].dtype == np.uint8
+    assert o["arm_qpos"].shape == (6,) and o["gripper"].shape == (2,)
+    assert env.control_hz == 12.0
+    env.close()  # never connected: a no-op
+    with pytest.raises(ValueError, match="supports 'joint' only"):
+        PiperEnv(arm_mode="ee_delta")
+    assert "ee_delta" in ERR_ARM_MODE.format(mode="ee_delta")
+
+
+def test_registered_id_builds_the_env():
+    import tactilereflex_gym  # noqa: F401 - registers the ids
+
+    spec = gymnasium.spec("TactileReflex/PiperReal-v0")
+    assert spec.entry_point == "tactilereflex_gym.envs.piper_env:PiperEnv"
+
+
+def test_reset_step_observation_and_units(no_leaks):
+    with simulated_env(policy_tactile_size=(60, 80)) as (env, node, scene):
+        obs, info = env.reset(seed=3)
+        assert env.observation_space.contains(obs), {k: (v.dtype, v.shape) for k, v in obs.items()}
+        assert info["is_success"] is True and info["fault"] is None and info["feedback_age_s"] < 0.1
+        np.testing.assert_allclose(obs["arm_qpos"], env.home_qpos, atol=1e-3)
+        left, right = env.tactile_frames()
+        assert left.shape == (120, 160) and left.dtype == np.uint8
+        target = env.home_qpos + np.array([0.03, -0.02, 0.01, 0.0, 0.0, 0.0])
+        act = np.concatenate([target, [0.0, 1500.0]]).astype(np.float32)
+        t0 = time.monotonic()
+        for _ in range(30):
+            obs, reward, terminated, truncated, info = env.step(act)
+        assert time.monotonic() - t0 == pytest.approx(30 / 12, rel=0.15)  # paced at control_hz
+        assert not terminated and info["clipped"]["any"] is False
+        np.testing.assert_allclose(obs["arm_qpos"], target, atol=2e-3)
+        assert obs["gripper"][0] == pytest.approx(0.04 - 1.5e-3, abs=1e-3)  # stalled on the 40 mm object
+        assert obs["gripper"][1] == 1500.0 and info["gripper_force_n"] == pytest.approx(150.0)
+        assert env.gripper_state() == (pytest.approx(obs["gripper"][0], abs=1e-4), 1500.0)
+        assert info["tactile_sync_ok"] and max(info["frame_age_s"]) < 0.1
+
+
+def test_clipping_is_reported_and_limits_hold(no_leaks):
+    with simulated_env(max_joint_step=0.05) as (env, node, scene):
+        env.reset()
+        act = np.concatenate([env.home_qpos + [1.0, 0, 0, 0, 0, 0], [0.2, 9000.0]]).astype(np.float32)
+        _, _, _, _, info = env.step(act)
+        c = info["clipped"]
+        assert c["arm"][0] and not any(c["arm"][1:]) and c["stroke"] and c["effort"] and c["any"]
+        assert info["commanded"]["q"][0] == pytest.approx(env.home_qpos[0] + 0.05)
+        assert (info["commanded"]["stroke"], info["commanded"]["effort"]) == (0.07, 5000.0)
+
+
+def test_nonfinite_action_holds_and_ends_episode(no_leaks):
+    with simulated_env() as (env, node, scene):
+        env.reset()
+        act = np.concatenate([env.home_qpos, [0.0, 2000.0]]).astype(np.float32)
+        assert wait_until(lambda: (env.step(act), node.snapshot().stalled)[1], 5.0)
+        effort = node.snapshot().effort_cmd
+        bad = act.copy()
+        bad[7] = np.nan
+        _, _, terminated, _, info = env.step(bad)
+        assert terminated and info["fault"]["code"] == "invalid_action"
+        time.sleep(0.03)
+        assert node.snapshot().effort_cmd <= effort
+        with pytest.raises(ValueError, match=r"expected \(8,\)"):
+            env.step(act[:7])
+
+
+def test_close_after_exception_leaves_safe_state(no_leaks):
+    with simulated_env() as (env, node, scene):
+        with pytest.raises(ZeroDivisionError):
+            with env:
+                env.reset()
+                act = np.concatenate([env.home_qpos, [0.0, 1800.0]]).astype(np.float32)
+                for _ in range(20):
+                    env.step(act)
+                raise ZeroDivisionError("user code failed mid-episode")
+        assert not env.link.connected and env.link.latched == "env closed"
+        s = node.snapshot()
+        assert s.effort_cmd <= 1800 and s.stroke_target == pytest.approx(s.stroke, abs=2e-3)
+        assert s.arm_enabled and s.gripper_enabled  # motors stay on: the arm does not fall
+        env.close()  # idempotent
+
+
+def test_unreachable_can_channel_names_what_to_check(no_leaks):
+    ch = unique_channel("nobody")
+    frames = _noise_frames((48, 64))
+    env = PiperEnv(can_channel=ch, can_bustype="virtual", tactile_size=(48, 64), connect_timeout=0.2,
+                   cameras=(PlaybackSource("l", frames), PlaybackSource("r", frames)))
+    with pytest.raises(ConnectionError) as err:
+        env.reset()
+    assert CAN_UP_HINT.format(channel=ch) in str(err.value)
+    env.close()
+
+
+def test_missing_camera_names_the_index(no_leaks):
+    env = PiperEnv(can_channel=unique_channel("cam"), can_bustype="virtual", cameras=(97, 98))
+    with pytest.raises(RuntimeError) as err:
+        env.reset()
+    msg = str(err.value)
+    assert "97" in msg and "ls /dev/video*" in msg and "left" in msg
+    assert ERR_CAMERA_OPEN.split("{")[0] in msg
+    env.close()
+
+
+def test_wrong_frame_size_names_both_sizes(no_leaks):
+    small = _noise_frames((60, 80))
+    env = PiperEnv(can_channel=unique_channel("size"), can_bustype="virtual", tactile_size=(120, 160),
+                   cameras=(PlaybackSource("l", small), PlaybackSource("r", small)))
+    with pytest.raises(ValueError) as err:
+        env.reset()
+    msg = str(err.value)
+    assert "80x60" in msg and "160x120" in msg and "tactile_size=(60, 80)" in msg
+    env.close()
+
+
+def test_missing_video_file_and_bad_spec():
+    with pytest.raises(FileNotFoundError, match="cannot open the left tactile camera"):
+        PiperEnv(cameras=("/nonexistent/tactile_left.mp4", 1))
+    with pytest.raises(ValueError, match="neither a device index"):
+        PiperEnv(cameras=(object(), 1))

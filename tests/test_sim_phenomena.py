@@ -1,0 +1,115 @@
+"""The paper's phenomena emerge from the physics (privileged state; no scripted motion)."""
+
+import numpy as np
+import pytest
+
+from tactilereflex_gym.sim import world as W
+from tactilereflex_gym.sim.world import SimWorld, grasped_hold
+
+
+def _close(w: SimWorld, effort: float, max_s: float = 1.5) -> None:
+    """Close 2 mm per 1/12 s at ``effort`` until both pads touch, then hold the measured stroke."""
+    t = 0.0
+    while t < max_s:
+        s = w.last
+        if (s["pad_normal_force"] > 0.3).all():
+            break
+        w.set_gripper(max(w.gripper_state()[0] - 0.002, 0.0), effort)
+        w.step(1 / 12)
+        t += 1 / 12
+    w.set_gripper(w.gripper_state()[0], effort)
+    w.step(0.3)
+
+
+def test_1_static_hold_at_e_init_no_slip():
+    w = grasped_hold("soft", 45.0, effort=1200)
+    speeds, drift = [], []
+    for _ in range(24):
+        s = w.step(1 / 12)
+        speeds.append(s["slip_speed"])
+        drift.append(s["drift_angle_deg"])
+    assert max(speeds) < W.SLIP_SPEED
+    assert max(drift) < 1.0 and not s["dropped"]
+
+
+def test_2_liftoff_transfers_weight_to_pads():
+    w = SimWorld("soft", 45.0)
+    _close(w, 1200)
+    before = w.last["pad_tangential_force"].sum()
+    w.remove_support()
+    w.step(1.5)
+    after = w.last["pad_tangential_force"].sum()
+    weight = (0.004 + 0.045) * 9.81
+    assert before < 0.3 * weight
+    assert after == pytest.approx(weight, rel=0.2)
+
+
+def test_3_low_effort_slips_more_effort_holds():
+    low = SimWorld("soft", 90.0)
+    _close(low, 300)
+    low.remove_support()
+    slipped = False
+    for _ in range(18):
+        s = low.step(1 / 12)
+        slipped |= s["slip"] or s["dropped"]
+    assert slipped
+    ok = SimWorld("soft", 90.0)
+    _close(ok, 1200)
+    ok.remove_support()
+    ok.step(0.5)
+    for _ in range(12):
+        s = ok.step(1 / 12)
+        assert not s["slip"] and not s["dropped"]
+
+
+def _oversqueeze(cup: str) -> dict:
+    w = grasped_hold(cup, 45.0, effort=1200)
+    base = w.stroke_cmd
+    w.set_gripper(base - 0.004, 5000)
+    w.step(12.0)
+    w.set_gripper(0.07, 1200)  # open: what stays is permanent
+    return w.step(0.5)
+
+
+def test_4_sustained_oversqueeze_deforms_soft_not_hard():
+    soft = _oversqueeze("soft")
+    hard = _oversqueeze("hard")
+    assert soft["deformed"] and soft["permanent_set_mm"] >= 1.0
+    assert hard["permanent_set_mm"] == 0.0 and not hard["deformed"]
+
+
+def test_4b_brief_peak_leaves_no_irreversible_set():
+    w = grasped_hold("soft", 45.0, effort=1200)
+    base = w.stroke_cmd
+    w.set_gripper(base - 0.003, 5000)
+    s = w.step(1.0)
+    assert s["permanent_set_mm"] < 0.5 and not s["deformed"]
+
+
+def test_6_press_release_shifts_load_on_pads():
+    w = grasped_hold("soft", 45.0, effort=2000)
+    rest = w.step(0.5)
+    w.external_force = lambda t: (np.array([0.0, 0.0, -0.6]), np.array([0.0, 0.0, 0.05]))
+    pressed = w.step(0.6)
+    w.external_force = None
+    released = w.step(0.6)
+    assert pressed["pad_tangential_force"].sum() > rest["pad_tangential_force"].sum() + 0.4
+    assert released["pad_tangential_force"].sum() < pressed["pad_tangential_force"].sum() - 0.4
+    # the pressed cup creeps down the pads (image +y, along gravity) under the added load
+    assert pressed["pad_cop_m"][:, 1].mean() > rest["pad_cop_m"][:, 1].mean()
+
+
+def test_7_off_centre_grasp_gives_unequal_contact():
+    def first_contacts(offset):
+        w = SimWorld("soft", 45.0, grasp_offset=(0.0, offset, 0.0))
+        for _ in range(20):
+            w.set_gripper(max(w.gripper_state()[0] - 0.002, 0.0), 1200)
+            s = w.step(1 / 12)
+            if (s["pad_normal_force"] > 0.05).any():
+                return s["pad_normal_force"]
+        raise AssertionError("no contact")
+
+    centred = first_contacts(0.0)
+    off = first_contacts(0.008)
+    assert min(centred) > 0.5 * max(centred)
+    assert min(off) < 0.2 * max(off)
