@@ -48,6 +48,20 @@ def one(kind: str, fault: dict) -> float:
         return (f.t - t0) * 1000 if f is not None else float("inf")
 
 
+def frozen_can() -> float:
+    with simulated_env() as (env, node, scene):
+        env.reset()
+        node.inject(frozen=True)
+        t0 = time.monotonic()
+        target = env.home_qpos.copy()
+        target[0] += 0.5
+        act = np.concatenate([target, [0.07, 0.0]]).astype(np.float32)
+        while env.supervisor.fault is None and time.monotonic() - t0 < 1.0:
+            env.step(act)
+        f = env.supervisor.fault
+        return (f.t - t0) * 1000 if f is not None else float("inf")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=5)
@@ -61,6 +75,9 @@ def main() -> None:
         worst = max(worst, max(lat))
         print(f"  {name:26s} median {np.median(lat):6.1f}  max {max(lat):6.1f}")
     print(f"  worst {worst:.1f} ms (target 150 ms)")
+    lat = [frozen_can() for _ in range(args.repeats)]
+    print(f"  {'can values frozen':26s} median {np.median(lat):6.1f}  max {max(lat):6.1f}  "
+          f"(target frozen_feedback_s + 50 ms = 300 ms)")
     with simulated_env() as (env, node, scene):
         env.reset()
         act = np.concatenate([env.home_qpos, [0.07, 0.0]]).astype(np.float32)

@@ -3,10 +3,12 @@
     python examples/record_demos.py --out data/demos --dataset-id tactilereflex/pour-replay-v0 \
         --episodes 20 --demonstrator replay --speed-range 0.8 1.2
 
-Demonstrators: ``replay`` (the env's shipped demo trajectory at a random speed, with a random
-arm offset towards the target: TrajectoryPolicy) or ``scripted`` (ScriptedPourPolicy with a random
-tilt profile). Tactile frames are stored downsampled (--tactile-size); the dataset's metadata
-names the env, its kwargs and the reflex parameters. See docs/learning.md.
+Per episode the cup (--cups), the water volume (--volume-range) and the target container (turned
+about the arm base by up to --target-angle-deg) are drawn at random. Demonstrators: ``replay`` (the
+env's shipped demo at a random speed, its base joint turned by the same angle as the target:
+TrajectoryPolicy) or ``scripted`` (ScriptedPourPolicy with a random tilt, reading the target from
+the scene). Tactile frames are stored downsampled (--tactile-size); the dataset's metadata names
+the env, its kwargs per episode and the reflex parameters. See docs/learning.md.
 """
 
 from __future__ import annotations
@@ -18,21 +20,48 @@ import sys
 import numpy as np
 
 from policies.demos import record_demonstrations
-from policies.demos_source import control_hz_of, demo_trajectory_of
-from policies.learning_env import LearningEnvConfig
+from policies.demos_source import control_hz_of, demo_trajectory_of, mujoco_model_data
+from policies.learning_env import STUB_ENV_ID, LearningEnvConfig, make_base_env
 from policies.trajectory import JointTrajectory, TrajectoryPolicy
+from tactilereflex_gym.sim.conventions import TARGET_BODY
 
 
-def replay_demonstrator(speed_range: tuple[float, float], offset_rad: float):
-    """TrajectoryPolicy on the env's demo, randomised per episode (speed, base-joint offset)."""
+def _target_angle(env) -> float:
+    """Azimuth (rad) of the scene's target container about the arm base."""
+    model, data = mujoco_model_data(env)
+    if model is None:
+        return 0.0
+    pos = data.xpos[model.body(TARGET_BODY).id]
+    return float(np.arctan2(pos[1], pos[0]))
+
+
+def episode_variation(cfg: LearningEnvConfig, cups, volume_range, target_angle_deg: float):
+    """Per-episode env kwargs: cup, volume, and the target turned about the base (stub: nothing)."""
+    if cfg.env_id == STUB_ENV_ID:
+        return None
+    probe = make_base_env(cfg)
+    model, data = mujoco_model_data(probe)
+    nominal = data.xpos[model.body(TARGET_BODY).id].copy()
+    probe.close()
+
+    def vary(rng: np.random.Generator) -> dict:
+        a = np.deg2rad(rng.uniform(-target_angle_deg, target_angle_deg))
+        c, s = np.cos(a), np.sin(a)
+        target = [c * nominal[0] - s * nominal[1], s * nominal[0] + c * nominal[1], nominal[2]]
+        return {"cup": str(rng.choice(cups)), "volume_ml": float(rng.uniform(*volume_range)), "target_pos": target}
+
+    return vary
+
+
+def replay_demonstrator(speed_range: tuple[float, float], nominal_angle: float):
+    """TrajectoryPolicy on the env's demo at a random speed, base joint turned towards the target."""
 
     def make(env, rng: np.random.Generator):
         demo = demo_trajectory_of(env)
         q = demo.q.copy()
-        q[:, 0] += rng.uniform(-offset_rad, offset_rad)  # pour towards a slightly different target
+        q[:, 0] += _target_angle(env) - nominal_angle  # the base joint turns about the same axis
         varied = JointTrajectory(demo.t, q, demo.stroke, demo.effort, meta=demo.meta)
-        hz = control_hz_of(env)
-        return TrajectoryPolicy(varied, control_hz=hz, speed=float(rng.uniform(*speed_range)))
+        return TrajectoryPolicy(varied, control_hz=control_hz_of(env), speed=float(rng.uniform(*speed_range)))
 
     return make
 
@@ -54,7 +83,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--episodes", type=int, default=20)
     p.add_argument("--demonstrator", choices=("replay", "scripted"), default="replay")
     p.add_argument("--speed-range", type=float, nargs=2, default=(0.8, 1.2))
-    p.add_argument("--offset-rad", type=float, default=0.05, help="random base-joint offset of the replay")
+    p.add_argument("--cups", nargs="+", choices=("soft", "hard"), default=["soft"])
+    p.add_argument("--volume-range", type=float, nargs=2, default=(30.0, 60.0), metavar=("MIN", "MAX"))
+    p.add_argument("--target-angle-deg", type=float, default=5.0, help="random turn of the target about the base")
     p.add_argument("--tilt-range-deg", type=float, nargs=2, default=(90.0, 120.0))
     p.add_argument("--env-id", default="TactileReflex/Pour-v0", help="gymnasium id, or 'stub'")
     p.add_argument("--env-kwargs", default="{}", help="JSON object of env kwargs (cup, volume_ml, ...)")
@@ -62,6 +93,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--reflex", choices=("on", "off"), default="on")
     p.add_argument("--obs", choices=("tactile", "lowdim"), default="tactile")
     p.add_argument("--tactile-size", type=int, nargs=2, default=(48, 64), metavar=("H", "W"))
+    p.add_argument("--tactile-resolution", type=int, nargs=2, default=None, metavar=("H", "W"),
+                   help="full tactile frames of the env (default 480 640); calibrate --params at this size")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--overwrite", action="store_true")
     args = p.parse_args(argv)
@@ -72,10 +105,17 @@ def main(argv: list[str] | None = None) -> int:
         obs_mode=args.obs,
         action_mode="absolute",
         policy_tactile_size=tuple(args.tactile_size),
+        tactile_resolution=tuple(args.tactile_resolution) if args.tactile_resolution else None,
         env_kwargs=json.loads(args.env_kwargs),
     )
+    vary = episode_variation(cfg, args.cups, tuple(args.volume_range), args.target_angle_deg)
     if args.demonstrator == "replay":
-        make = replay_demonstrator(tuple(args.speed_range), args.offset_rad)
+        nominal = 0.0
+        if vary is not None:
+            probe = make_base_env(cfg)
+            nominal = _target_angle(probe)
+            probe.close()
+        make = replay_demonstrator(tuple(args.speed_range), nominal)
     else:
         make = scripted_demonstrator(tuple(args.tilt_range_deg))
     summary = record_demonstrations(
@@ -87,6 +127,7 @@ def main(argv: list[str] | None = None) -> int:
         seed=args.seed,
         overwrite=args.overwrite,
         algorithm_name=f"{args.demonstrator} demonstrator under TactileReflex (reflex={args.reflex})",
+        vary=vary,
     )
     ok = sum(e["success"] for e in summary["episodes"])
     print(f"recorded {len(summary['episodes'])} episodes into {args.out}/{args.dataset_id}: "

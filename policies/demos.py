@@ -195,10 +195,10 @@ def record_demonstrations(
                 observed = PolicyObservationWrapper(deploy, cfg.obs_mode, cfg.horizon_steps)
                 env = _EndWithDemonstrator(observed)
                 collector = _EpisodeRecorder(env, stored)
-            policy = make_policy(deploy, ep_rng)
+            _, info = collector.reset(seed=ep_seed)
+            policy = make_policy(deploy, ep_rng)  # after reset: it may read the episode's scene
             env.policy = policy
             env.max_steps = max_steps
-            _, info = collector.reset(seed=ep_seed)
             if hasattr(policy, "reset"):
                 policy.reset(seed=ep_seed)
             steps, terminated, truncated = 0, False, False
@@ -216,12 +216,13 @@ def record_demonstrations(
                     "dropped": bool(info.get("dropped", False)),
                 }
             )
+        collector.reset_done()
         with warnings.catch_warnings():
             warnings.filterwarnings("ignore", message=".*(code_permalink|author|eval_env|env_spec).*")
             # Raw arrays, not JPEG: the 2-channel tactile frames are a signal, not a photo.
             dataset = minari.create_dataset_from_buffers(
                 dataset_id=dataset_id,
-                buffer=(collector.reset_done() or stored),
+                buffer=stored,
                 observation_space=observed.observation_space,
                 action_space=deploy.action_space,
                 algorithm_name=algorithm_name,

@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from stable_baselines3.common.callbacks import BaseCallback
 
 from .actions import ActionMapping
 from .learning_env import LearningEnvConfig, demo_for, make_base_env, make_learning_env
@@ -24,6 +25,7 @@ from .sb3_policy import save_policy_bundle, write_spec
 
 logger = logging.getLogger(__name__)
 
+ERR_MINUTES = "--max-minutes must be a positive number of minutes (or omitted); got {m!r}"
 ERR_TIMESTEPS = "--total-timesteps must be a positive integer; got {n!r}"
 ERR_ENV_KWARGS = "--env-kwargs must be a JSON object, e.g. '{{\"cup\": \"soft\"}}'; got {text!r} ({exc})"
 
@@ -53,6 +55,8 @@ def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     p.add_argument("--eval-freq", type=int, default=5_000, help="total env steps between evaluations")
     p.add_argument("--eval-episodes", type=int, default=5)
     p.add_argument("--checkpoint-freq", type=int, default=25_000)
+    p.add_argument("--max-minutes", type=float, default=None,
+                   help="wall-clock budget: stop learning after this many minutes (whichever comes first)")
     p.add_argument("--torch-threads", type=int, default=1)
     p.add_argument("--no-progress", action="store_true")
     p.add_argument("--no-tensorboard", action="store_true")
@@ -79,6 +83,25 @@ def config_from_args(args: argparse.Namespace) -> LearningEnvConfig:
         horizon_steps=args.horizon_steps,
         env_kwargs=env_kwargs,
     )
+
+
+class WallClockBudget(BaseCallback):
+    """Stops learning once ``minutes`` of wall time have passed (a time budget, as in "1 hour")."""
+
+    def __init__(self, minutes: float) -> None:
+        super().__init__()
+        self.minutes = float(minutes)
+        self.stopped_early = False
+        self._t0 = 0.0
+
+    def _on_training_start(self) -> None:
+        self._t0 = time.perf_counter()
+
+    def _on_step(self) -> bool:
+        if time.perf_counter() - self._t0 > self.minutes * 60.0:
+            self.stopped_early = True
+            return False
+        return True
 
 
 def _make_model(args: argparse.Namespace, venv, tb: str | None):
@@ -113,6 +136,8 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
 
     if not isinstance(args.total_timesteps, int) or args.total_timesteps <= 0:
         raise ValueError(ERR_TIMESTEPS.format(n=args.total_timesteps))
+    if args.max_minutes is not None and not args.max_minutes > 0:
+        raise ValueError(ERR_MINUTES.format(m=args.max_minutes))
     torch.set_num_threads(max(1, args.torch_threads))
     cfg = config_from_args(args)
     out = Path(args.out)
@@ -146,6 +171,9 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
         ),
         CheckpointCallback(max(args.checkpoint_freq // per_env, 1), str(out / "checkpoints"), name_prefix=args.algo),
     ]
+    budget = WallClockBudget(args.max_minutes) if args.max_minutes else None
+    if budget is not None:
+        callbacks.append(budget)
     t0 = time.perf_counter()
     model.learn(
         total_timesteps=args.total_timesteps,
@@ -166,6 +194,8 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
         "seed": args.seed,
         "total_timesteps": int(model.num_timesteps),
         "wall_s": wall,
+        "max_minutes": args.max_minutes,
+        "stopped_by_wall_clock": bool(budget is not None and budget.stopped_early),
         "steps_per_s": model.num_timesteps / wall if wall > 0 else float("nan"),
         "training": stats.summary(),
         "eval": _eval_summary(out / "eval" / "evaluations.npz"),

@@ -48,22 +48,27 @@ class TiltProfile:
     t_grasp: float = 2.5
     """Stand still while the reflex closes and settles (the paper holds 2 s in HOLDING)."""
     t_lift: float = 2.0
-    t_tilt: float = 5.0
-    """Carry to the pour pose while tilting (carrying upright first would hit the container)."""
+    t_carry: float = 3.0
+    """Turn about the arm base and move above the target container, upright, at the lifted height."""
+    t_tilt: float = 4.0
+    """Lower to the pour height while tilting."""
     t_hold: float = 3.0
-    t_untilt: float = 4.0
-    """Carry back to the lifted pose while turning upright."""
-    t_end: float = 1.0
+    t_untilt: float = 3.0
+    """Rise back to the carry pose while turning upright."""
+    t_return: float = 3.0
+    """Carry back to the lifted start pose."""
     lift_m: float = 0.05
-    pour_offset: tuple[float, float] = (-0.028, 0.0)
-    """Grip-centre position relative to the target container's base centre (x, y in m) while pouring."""
-    pour_height_m: float = 0.09
+    pour_offset: tuple[float, float] = (-0.022, 0.0)
+    """Grip-centre position relative to the target container's base centre while pouring, (radial,
+    tangential) in m in the frame turned towards the target about the arm base (radial < 0: nearer
+    the base than the container centre)."""
+    pour_height_m: float = 0.10
     """Grip-centre height above the target container's base while pouring (m)."""
     grasp_effort: float = 1200.0
     """Nominal effort of the close intent (the reflex's e_init for this grasp)."""
 
     def __post_init__(self) -> None:
-        times = [self.t_grasp, self.t_lift, self.t_tilt, self.t_hold, self.t_untilt, self.t_end]
+        times = [self.t_grasp, self.t_lift, self.t_carry, self.t_tilt, self.t_hold, self.t_untilt, self.t_return]
         if not all(np.isfinite(t) and t >= 0 for t in times) or self.t_tilt <= 0:
             raise ValueError(ERR_PROFILE.format(reason=f"durations must be finite >= 0 (t_tilt > 0), got {times}"))
         if self.shape not in SHAPES:
@@ -77,7 +82,7 @@ class TiltProfile:
 
     @property
     def duration(self) -> float:
-        return self.t_grasp + self.t_lift + self.t_tilt + self.t_hold + self.t_untilt + self.t_end
+        return self.t_grasp + self.t_lift + self.t_carry + self.t_tilt + self.t_hold + self.t_untilt + self.t_return
 
 
 def _ramp(x: float, shape: str) -> float:
@@ -151,30 +156,44 @@ class ScriptedPourPolicy:
         self._q_prev = q0
 
     def pose_at(self, t: float) -> tuple[np.ndarray, np.ndarray]:
-        """Planned grip-centre position and orientation (world) at time ``t`` of the script."""
+        """Planned grip-centre position and orientation (world) at time ``t`` of the script.
+
+        Positions are interpolated in cylindrical coordinates about the arm base (radius, azimuth,
+        height), so the carry is an arc like the base joint turning, and the gripper yaws with the
+        azimuth so that it keeps facing away from the base.
+        """
         p0, r0, _ = self._start
         pr = self.profile
-        lifted = p0 + np.array([0.0, 0.0, pr.lift_m])
-        pour = self._target + np.array([pr.pour_offset[0], pr.pour_offset[1], pr.pour_height_m])
+        az_t = float(np.arctan2(self._target[1], self._target[0]))
+        radial = np.array([np.cos(az_t), np.sin(az_t), 0.0])
+        tangential = np.array([-np.sin(az_t), np.cos(az_t), 0.0])
+        pour_xy = self._target + pr.pour_offset[0] * radial + pr.pour_offset[1] * tangential
+        start = np.array([np.hypot(p0[0], p0[1]), np.arctan2(p0[1], p0[0]), p0[2]])
+        lifted = start + np.array([0.0, 0.0, pr.lift_m])
+        above = np.array([np.hypot(pour_xy[0], pour_xy[1]), np.arctan2(pour_xy[1], pour_xy[0]), lifted[2]])
+        pour = np.array([above[0], above[1], self._target[2] + pr.pour_height_m])
         tilt_max = np.deg2rad(pr.tilt_deg)
-        marks = np.cumsum([pr.t_grasp, pr.t_lift, pr.t_tilt, pr.t_hold, pr.t_untilt])
-        angle = 0.0
-        if t < marks[0]:
-            pos = p0
-        elif t < marks[1]:
-            pos = p0 + _ramp((t - marks[0]) / max(pr.t_lift, 1e-9), pr.shape) * (lifted - p0)
-        elif t < marks[2]:
-            x = _ramp((t - marks[1]) / pr.t_tilt, pr.shape)
-            pos, angle = lifted + x * (pour - lifted), x * tilt_max
-        elif t < marks[3]:
-            pos, angle = pour, tilt_max
-        elif t < marks[4]:
-            x = _ramp((t - marks[3]) / max(pr.t_untilt, 1e-9), pr.shape)
-            pos, angle = pour + x * (lifted - pour), (1.0 - x) * tilt_max
-        else:
-            pos = lifted
-        axis = r0[:, 2] if pr.axis == "approach" else r0[:, 1]
-        return pos, _rotation(axis, pr.direction * angle) @ r0
+        # (end time, cylindrical pose at the end, tilt at the end) of each segment, from the start pose
+        segments = [
+            (pr.t_grasp, start, 0.0),
+            (pr.t_lift, lifted, 0.0),
+            (pr.t_carry, above, 0.0),
+            (pr.t_tilt, pour, tilt_max),
+            (pr.t_hold, pour, tilt_max),
+            (pr.t_untilt, above, 0.0),
+            (pr.t_return, lifted, 0.0),
+        ]
+        cyl, angle, t0 = start, 0.0, 0.0
+        for dur, target, tilt in segments:
+            if t < t0 + dur:
+                x = _ramp((t - t0) / max(dur, 1e-9), pr.shape)
+                cyl, angle = cyl + x * (target - cyl), angle + x * (tilt - angle)
+                break
+            cyl, angle, t0 = target, tilt, t0 + dur
+        pos = np.array([cyl[0] * np.cos(cyl[1]), cyl[0] * np.sin(cyl[1]), cyl[2]])
+        yawed = _rotation(np.array([0.0, 0.0, 1.0]), cyl[1] - start[1]) @ r0
+        axis = yawed[:, 2] if pr.axis == "approach" else yawed[:, 1]
+        return pos, _rotation(axis, pr.direction * angle) @ yawed
 
     def act(self, obs=None, info=None) -> np.ndarray:
         from tactilereflex_gym.sim.ik import solve_ik

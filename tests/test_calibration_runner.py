@@ -31,7 +31,7 @@ class StubProtocolEnv(gymnasium.Env):
     metadata = {"render_modes": []}
     control_hz = HZ
 
-    def __init__(self, cup="soft", static_hold_s=10.0, tactile=None, press_n=2.0):
+    def __init__(self, cup="soft", static_hold_s=10.0, tactile=None, press_n=2.0, volume_ml=0.0):
         self.static_hold_s = static_hold_s
         self.press_n = press_n
         self.model, self.data = build_test_scene(mass=0.05 if cup == "soft" else 0.1)
@@ -196,3 +196,22 @@ def test_cli_real_delegates_to_the_hardware_module(monkeypatch, tmp_path):
     rc = cli_main(["calibrate", "--real", "--cup", "soft", "--out", str(tmp_path), "--can-channel", "can1",
                    "--cameras", "2", "3"])
     assert rc == 0 and seen["can_channel"] == "can1" and seen["cameras"] == [2, 3]
+
+
+def test_theta_c_fallback_is_flagged_not_silent(recorded, tmp_path):
+    recording, _, params = recorded
+    # "release" labels on quiet static frames: their dips are CoP noise, so theta_c cannot be placed
+    event = np.where(recording.event == "release", "settle", recording.event)
+    quiet = np.flatnonzero(event == "static")[40:52]
+    event[quiet] = "release"
+    broken = CalibrationRecording(recording.fn_raw, recording.sy_raw, recording.support, recording.cop_y_mean,
+                                  event, recording.slip_true, recording.tau, recording.n_min,
+                                  recording.flow_backend, episode=recording.episode)
+    with pytest.raises(ValueError, match="overlap"):
+        ph1.calibrate_and_write(broken, tmp_path / "strict", cup="soft", base=params, allow_theta_c_fallback=False)
+    with pytest.warns(UserWarning, match="kept the base theta_c"):
+        result, paths = ph1.calibrate_and_write(broken, tmp_path / "lenient", cup="soft", base=params)
+    assert result.params.theta_c == params.theta_c
+    assert not result.derivations["theta_c"].derived
+    assert "theta_c_fallback" in ReflexParams.load(paths["params"]).notes
+    assert "theta_c not derived" in paths["comparison"].read_text()

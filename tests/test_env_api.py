@@ -76,8 +76,10 @@ def test_deterministic_for_a_seed():
     for x, y in zip(a, b, strict=True):
         for u, v in zip(x, y, strict=True):
             np.testing.assert_array_equal(u, v)
-    c = _rollout(GraspPerturbEnv(tactile=None), seed=4)
-    assert any(not np.array_equal(x[3], y[3]) for x, y in zip(a, c, strict=True)) or True
+    e1, e2 = GraspPerturbEnv(tactile=None), GraspPerturbEnv(tactile=None)
+    e1.reset(seed=3)
+    e2.reset(seed=4)
+    assert e1.timeline() != e2.timeline()
 
 
 def test_randomization_follows_seed():
@@ -91,7 +93,7 @@ def test_randomization_follows_seed():
 
 
 def test_pickle_roundtrip_continues_identically():
-    env = GraspPerturbEnv(tactile=None)
+    env = GraspPerturbEnv(tactile=SMALL)
     env.reset(seed=5)
     for _ in range(20):
         env.step(_close_action(env))
@@ -101,6 +103,7 @@ def test_pickle_roundtrip_continues_identically():
         o2, r2, *_ , i2 = clone.step(_close_action(clone))
         np.testing.assert_allclose(o1["gripper"], o2["gripper"], rtol=0, atol=1e-9)
         np.testing.assert_allclose(i1["pad_normal_force"], i2["pad_normal_force"], rtol=0, atol=1e-9)
+        np.testing.assert_array_equal(o1["tactile"], o2["tactile"])
 
 
 def test_reward_terms_sum_to_reward():
@@ -149,7 +152,8 @@ def test_ee_delta_mode_moves_end_effector():
     assert 0.03 < p1[2] - p0[2] < 0.07
 
 
-def test_instability_ends_episode_with_flag():
+def test_instability_ends_episode_with_flag(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # MuJoCo writes MUJOCO_LOG.TXT into the working directory
     env = GraspPerturbEnv(tactile=None)
     env.reset(seed=0)
     env.world.data.qvel[:] = np.nan
@@ -163,3 +167,17 @@ def test_calibration_timeline_labels():
     events = {ev for _, _, ev in env.timeline()}
     assert {"static", "liftoff", "push", "press", "release"} <= events
     assert sb.MIN_POURED_ML > 0
+
+
+def test_rgb_array_render():
+    env = PourEnv(tactile=None, render_mode="rgb_array")
+    env.reset(seed=0)
+    img = env.render()
+    env.close()
+    assert img.shape == (480, 640, 3) and img.dtype == np.uint8 and img.std() > 5
+
+
+def test_ee_delta_action_space_is_bounded_per_step():
+    env = PourEnv(tactile=None, arm_mode="ee_delta")
+    assert np.allclose(env.action_space.high[:3], sb.EE_MAX_LIN)
+    assert np.allclose(env.action_space.high[3:6], sb.EE_MAX_ANG)

@@ -75,3 +75,13 @@ def test_row_has_condition_and_success_columns():
     r = _square_trial(_specs(1)[0])
     row = r.row()
     assert list(row)[:2] == ["experiment", "condition"] and row["success"] is True
+
+
+def test_calibrated_resolution_reaches_the_sim_env():
+    from tactilereflex_gym.experiments.trial import sim_env_kwargs, tactile_resolution
+
+    p = ReflexParams(source="test", notes={"tactile_resolution": [320, 240]})
+    assert tactile_resolution(p) == (320, 240)
+    kw = sim_env_kwargs(p, {"randomize": True})
+    assert (kw["tactile"].width, kw["tactile"].height) == (320, 240) and kw["randomize"]
+    assert "tactile" not in sim_env_kwargs(ReflexParams(source="test"), {})

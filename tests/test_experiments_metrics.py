@@ -144,3 +144,13 @@ def test_pour_without_water_or_with_drop_fails():
     series, last = _record(infos)
     m = pour_metrics(series, last, PARAMS)
     assert m["dropped"] and not m["success"]
+
+
+def test_drift_after_a_drop_is_not_counted_as_drift_in_the_grip():
+    infos = [_info(k, drift_angle_deg=1.0) for k in range(40)]
+    for k in range(35, 40):
+        infos[k]["dropped"] = True
+        infos[k]["drift_angle_deg"] = 80.0
+    series, last = _record(infos)
+    m = pour_metrics(series, last, PARAMS, hold_s=0.5, min_poured=1.0)
+    assert m["drift_max_deg"] == pytest.approx(1.0) and m["dropped"]

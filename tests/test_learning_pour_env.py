@@ -59,3 +59,16 @@ def test_ppo_smoke_on_pour_env(tmp_path):
     summary = train(add_arguments(argparse.ArgumentParser()).parse_args(argv))
     assert summary["total_timesteps"] >= 128
     assert (tmp_path / "run" / "final" / "model.zip").is_file()
+
+
+def test_scripted_pour_pours_water_with_the_reflex():
+    env = make_deploy_env(CFG)
+    policy = ScriptedPourPolicy(env)
+    obs, info = env.reset(seed=0)
+    while not policy.finished:
+        obs, _, term, trunc, info = env.step(policy.act(obs, info))
+        if term or trunc:
+            break
+    env.close()
+    assert policy.ik_residual_max < 1e-3
+    assert info["water_poured_ml"] > 1.0 and not info["dropped"] and not info["deformed"]

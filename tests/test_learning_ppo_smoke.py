@@ -93,3 +93,11 @@ def test_sac_smoke_and_bad_budget(tmp_path):
     assert policy.spec["algorithm"] == "SAC"
     with pytest.raises(ValueError, match="--total-timesteps must be a positive integer"):
         train(_args(tmp_path, "bad", "--total-timesteps", "0"))
+
+
+def test_wall_clock_budget_stops_learning(tmp_path):
+    summary = train(_args(tmp_path, "budget", "--total-timesteps", "1000000", "--max-minutes", "0.02",
+                          "--eval-freq", "1000000"))  # fmt: skip
+    assert summary["stopped_by_wall_clock"] and summary["total_timesteps"] < 1_000_000
+    with pytest.raises(ValueError, match="--max-minutes"):
+        train(_args(tmp_path, "bad2", "--max-minutes", "-1"))

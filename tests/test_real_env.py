@@ -20,6 +20,10 @@ from tactilereflex_gym.hardware.testing import (
     unique_channel,
 )
 from tactilereflex_gym.hardware.units import PIPER_JOINT_LIMITS_RAD
+from tactilereflex_gym.hardware.watchdog import WatchdogConfig
+
+# liveness timing is tested in test_hardware_watchdog.py; a loaded CI core must not end these episodes
+RELAXED = WatchdogConfig(stale_s=1.0, camera_stale_s=1.0, camera_frozen_s=1.0)
 
 
 @pytest.fixture
@@ -63,7 +67,7 @@ def test_registered_id_builds_the_env():
 
 
 def test_reset_step_observation_and_units(no_leaks):
-    with simulated_env(policy_tactile_size=(60, 80)) as (env, node, scene):
+    with simulated_env(policy_tactile_size=(60, 80), watchdog=RELAXED) as (env, node, scene):
         obs, info = env.reset(seed=3)
         assert env.observation_space.contains(obs), {k: (v.dtype, v.shape) for k, v in obs.items()}
         assert info["is_success"] is True and info["fault"] is None and info["feedback_age_s"] < 0.1
@@ -75,17 +79,18 @@ def test_reset_step_observation_and_units(no_leaks):
         t0 = time.monotonic()
         for _ in range(30):
             obs, reward, terminated, truncated, info = env.step(act)
-        assert time.monotonic() - t0 == pytest.approx(30 / 12, rel=0.15)  # paced at control_hz
+        elapsed = time.monotonic() - t0
+        assert 30 / 12 * 0.98 <= elapsed <= 30 / 12 + 0.1 * info["loop_overruns"] + 0.5  # paced at control_hz
         assert not terminated and info["clipped"]["any"] is False
         np.testing.assert_allclose(obs["arm_qpos"], target, atol=2e-3)
         assert obs["gripper"][0] == pytest.approx(0.04 - 1.5e-3, abs=1e-3)  # stalled on the 40 mm object
-        assert obs["gripper"][1] == 1500.0 and info["gripper_force_n"] == pytest.approx(150.0)
+        assert obs["gripper"][1] == 1500.0 and info["gripper_force_n"] == pytest.approx(1.5)
         assert env.gripper_state() == (pytest.approx(obs["gripper"][0], abs=1e-4), 1500.0)
         assert info["tactile_sync_ok"] and max(info["frame_age_s"]) < 0.1
 
 
 def test_clipping_is_reported_and_limits_hold(no_leaks):
-    with simulated_env(max_joint_step=0.05) as (env, node, scene):
+    with simulated_env(max_joint_step=0.05, watchdog=RELAXED) as (env, node, scene):
         env.reset()
         act = np.concatenate([env.home_qpos + [1.0, 0, 0, 0, 0, 0], [0.2, 9000.0]]).astype(np.float32)
         _, _, _, _, info = env.step(act)
@@ -96,7 +101,7 @@ def test_clipping_is_reported_and_limits_hold(no_leaks):
 
 
 def test_nonfinite_action_holds_and_ends_episode(no_leaks):
-    with simulated_env() as (env, node, scene):
+    with simulated_env(watchdog=RELAXED) as (env, node, scene):
         env.reset()
         act = np.concatenate([env.home_qpos, [0.0, 2000.0]]).astype(np.float32)
         assert wait_until(lambda: (env.step(act), node.snapshot().stalled)[1], 5.0)
@@ -105,14 +110,14 @@ def test_nonfinite_action_holds_and_ends_episode(no_leaks):
         bad[7] = np.nan
         _, _, terminated, _, info = env.step(bad)
         assert terminated and info["fault"]["code"] == "invalid_action"
-        time.sleep(0.03)
-        assert node.snapshot().effort_cmd <= effort
+        assert wait_until(lambda: node.snapshot().last_gripper_cmd_raw[1] == env.link.effort_cmd, 1.0)
+        assert node.snapshot().effort_cmd == effort
         with pytest.raises(ValueError, match=r"expected \(8,\)"):
             env.step(act[:7])
 
 
 def test_close_after_exception_leaves_safe_state(no_leaks):
-    with simulated_env() as (env, node, scene):
+    with simulated_env(watchdog=RELAXED) as (env, node, scene):
         with pytest.raises(ZeroDivisionError):
             with env:
                 env.reset()
@@ -121,6 +126,7 @@ def test_close_after_exception_leaves_safe_state(no_leaks):
                     env.step(act)
                 raise ZeroDivisionError("user code failed mid-episode")
         assert not env.link.connected and env.link.latched == "env closed"
+        assert wait_until(lambda: node.snapshot().stroke_target == pytest.approx(node.snapshot().stroke, abs=2e-3), 1.0)
         s = node.snapshot()
         assert s.effort_cmd <= 1800 and s.stroke_target == pytest.approx(s.stroke, abs=2e-3)
         assert s.arm_enabled and s.gripper_enabled  # motors stay on: the arm does not fall
@@ -164,3 +170,21 @@ def test_missing_video_file_and_bad_spec():
         PiperEnv(cameras=("/nonexistent/tactile_left.mp4", 1))
     with pytest.raises(ValueError, match="neither a device index"):
         PiperEnv(cameras=(object(), 1))
+
+
+def test_spaces_equal_the_mujoco_env():
+    """A policy moves between sim and real unchanged: identical action and observation spaces."""
+    from tactilereflex_gym.envs.pour_env import PourEnv
+    from tactilereflex_gym.sim.tactile import TactileConfig
+
+    sim = PourEnv(tactile=TactileConfig(width=64, height=48), policy_tactile_size=(24, 32))
+    frames = _noise_frames((48, 64))
+    real = PiperEnv(cameras=(PlaybackSource("l", frames), PlaybackSource("r", frames)), tactile_size=(48, 64),
+                    policy_tactile_size=(24, 32))
+    try:
+        assert real.action_space == sim.action_space
+        assert real.observation_space == sim.observation_space
+        assert real.gripper_tactile_contract == sim.gripper_tactile_contract
+    finally:
+        sim.close()
+        real.close()

@@ -33,6 +33,8 @@ def test_presets_carry_the_thresholds_table():
         (dict(morph_kernel=4), "morph_kernel=4 must be a positive odd number"),
         (dict(f_stop=50.0, f_lim=45.0), "f_stop=50.0 must be below f_lim=45.0"),
         (dict(flow_backend="sparse"), "flow_backend='sparse'"),
+        (dict(n_min=200.5), "n_min=200.5 must be an integer"),
+        (dict(parallel_sensors=1), "parallel_sensors=1 must be true or false"),
     ],
 )
 def test_validation_refuses_impossible_sets(changes, needle):

@@ -201,3 +201,47 @@ def test_uniform_frame_is_invalid():
     px.set_reference(ref, ref)
     r = px.update(np.zeros((H, W), np.uint8), ref)
     assert not r.left.valid and not r.valid
+
+
+# ------------------------------------------------------------------ properties
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+from hypothesis.extra.numpy import arrays  # noqa: E402
+
+_small = arrays(np.uint8, (24, 32), elements=st.integers(0, 255))
+
+
+@settings(max_examples=40, deadline=None)
+@given(ref=_small, frames=st.lists(st.tuples(_small, _small), min_size=1, max_size=4))
+def test_property_readings_are_finite_and_bounded(ref, frames):
+    p = ReflexParams(n_min=9, morph_kernel=3, parallel_sensors=False, flow_max_pixels=10**4, flow_tile=8,
+                     flow_roi_margin=4)
+    px = TactileProxies(p)
+    px.set_reference(ref, ref)
+    for a, b in frames:
+        r = px.update(a, b)
+        for s in (r.left, r.right):
+            assert np.isfinite([s.fn_raw, s.sy_raw, s.fn_ema, s.sy_ema]).all()
+            assert s.fn_raw >= 0 and s.sy_raw >= 0 and 0 <= s.support <= 24 * 32
+            assert s.in_contact == (s.support >= p.n_min)
+            if s.cop is not None:
+                assert 0 <= s.cop[0] <= 31 and 0 <= s.cop[1] <= 23
+        assert (r.cop_y_mean is not None) == r.dual_contact
+
+
+def test_noise_frame_is_flagged_and_never_tightens():
+    from tactilereflex_gym.reflex import ReflexController, ReflexState
+
+    s = SyntheticSensor((120, 160), seed=11)
+    p = ReflexParams(n_min=25, f_stop=0.1, parallel_sensors=False)
+    px, ctl = TactileProxies(p), ReflexController(p)
+    px.set_reference(s.render(None), s.render(None))
+    patch = ContactPatch(80, 60, 40, 30)
+    ctl.step(px.update(s.render(patch), s.render(patch)), 0.03)
+    assert ctl.state is ReflexState.HOLDING
+    e, pos = ctl.effort, ctl.position
+    garbage = np.random.default_rng(0).integers(0, 256, (120, 160)).astype(np.uint8)
+    reading = px.update(garbage, s.render(patch))
+    assert not reading.valid
+    cmd = ctl.step(reading, 0.03)
+    assert cmd.effort == e and cmd.position == pos and cmd.fault is not None

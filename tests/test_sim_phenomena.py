@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from tactilereflex_gym.sim import world as W
+from tactilereflex_gym.sim.protocol import ForceEvent, Protocol
 from tactilereflex_gym.sim.world import SimWorld, grasped_hold
 
 
@@ -89,10 +90,10 @@ def test_4b_brief_peak_leaves_no_irreversible_set():
 def test_6_press_release_shifts_load_on_pads():
     w = grasped_hold("soft", 45.0, effort=2000)
     rest = w.step(0.5)
-    w.external_force = lambda t: (np.array([0.0, 0.0, -0.6]), np.array([0.0, 0.0, 0.05]))
+    t0 = w.time
+    w.external_force = Protocol([ForceEvent(t0, t0 + 0.8, (0.0, 0.0, -0.6), (0.0, 0.0, 0.055), "press")])
     pressed = w.step(0.6)
-    w.external_force = None
-    released = w.step(0.6)
+    released = w.step(0.8)
     assert pressed["pad_tangential_force"].sum() > rest["pad_tangential_force"].sum() + 0.4
     assert released["pad_tangential_force"].sum() < pressed["pad_tangential_force"].sum() - 0.4
     # the pressed cup creeps down the pads (image +y, along gravity) under the added load
@@ -113,3 +114,39 @@ def test_7_off_centre_grasp_gives_unequal_contact():
     off = first_contacts(0.008)
     assert min(centred) > 0.5 * max(centred)
     assert min(off) < 0.2 * max(off)
+
+
+def _pour(volume_ml: float, effort: float, extra_closure: float) -> dict:
+    """Replay the shipped demonstration; grasp like the reflex (close, hold the measured stroke),
+    then keep (effort, stroke - extra_closure) frozen for the rest of the pour."""
+    from tactilereflex_gym.envs.pour_env import PourEnv
+
+    env = PourEnv(volume_ml=volume_ml, tactile=None, randomize=False)
+    env.reset(seed=0)
+    demo = env.demo_trajectory()
+    stroke, holding, info, peak_drift = 0.07, False, env.world.last, 0.0
+    for k in range(demo["t"].size):
+        if demo["grasp"][k] and not holding:
+            if (info["pad_normal_force"] > 0.3).all():
+                holding = True
+                stroke = env.gripper_state()[0] - extra_closure
+            else:
+                stroke = max(env.gripper_state()[0] - 0.002, 0.0)
+        e = effort if holding else 1200.0
+        _, _, term, _, info = env.step(np.concatenate([demo["q"][k], [stroke, e]]).astype(np.float32))
+        peak_drift = max(peak_drift, info["drift_angle_deg"])
+        assert not term
+    info["peak_drift"] = peak_drift
+    return info
+
+
+@pytest.mark.parametrize("volume", [45.0, 90.0])
+def test_5_tilting_drifts_at_frozen_e_init_and_holds_with_more_effort(volume):
+    frozen = _pour(volume, 1200.0, 0.0)
+    firm = _pour(volume, 5000.0, 0.003)
+    # Frozen effort: still held, but the cup pivots in the grip and no water reaches the target.
+    assert not frozen["dropped"] and frozen["peak_drift"] > 30.0
+    assert frozen["water_poured_ml"] < 1.0 and not frozen["is_success"]
+    # More effort with a few mm of closure: aligned, water poured, cup intact.
+    assert firm["peak_drift"] < 20.0
+    assert firm["water_poured_ml"] > 0.3 * volume and firm["is_success"]

@@ -180,7 +180,7 @@ _efforts = st.one_of(
 _faults = st.sampled_from([None, None, None, "missing", "raise", "mismatched", "nan", "constant", "frozen"])
 
 
-@settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=15, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
 @given(st.lists(st.tuples(_gripper_values, _efforts, _faults, st.booleans()), min_size=5, max_size=25))
 def test_property_bad_data_never_squeezes_more(steps):
     env, rec = holding_env(liftoff_s=2.5, perturbations=((2.5, 9.0, 0.8),))

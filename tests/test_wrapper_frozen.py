@@ -76,3 +76,18 @@ def test_bad_hold_time(hold_s):
 def test_constructor_arguments_are_recorded():
     env = FrozenEffortWrapper(SyntheticGraspEnv(), params="hard", hold_s=1.5, channels="B")
     assert env._saved_kwargs["hold_s"] == 1.5 and env._saved_kwargs["channels"] == "B"
+
+
+def test_frozen_telemetry_columns():
+    from wrappers import TelemetryRecorder
+
+    env = FrozenEffortWrapper(SyntheticGraspEnv(), params="soft", hold_s=2.0)
+    rec = TelemetryRecorder(params=env.params)
+    env.reset(seed=0)
+    for k in range(96):
+        info = env.step(grasp(k))[4]
+        rec.record(info)
+    cols = rec.as_arrays()
+    assert cols["frozen_slip"].sum() == info["reflex"]["n_frozen_slip"] > 0
+    frozen = cols["state"] == "FROZEN"
+    assert np.all(cols["sent_e"][frozen] == cols["e_grasp"][frozen])

@@ -44,6 +44,7 @@ def test_frozen_wrapper_pickles():
     assert pickle.loads(pickle.dumps(env)).hold_s == 2.0
 
 
+@pytest.mark.filterwarnings("ignore:.*env.unwrapped.*", "ignore:.*symmetric and normalized space.*")
 def test_gymnasium_env_checker():
     from gymnasium.utils.env_checker import check_env
 

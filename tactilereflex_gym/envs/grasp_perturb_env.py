@@ -5,7 +5,12 @@ from __future__ import annotations
 import math
 
 from tactilereflex_gym.envs.sim_base import TactileReflexSimEnv
-from tactilereflex_gym.sim.protocol import Protocol, grasp_perturb_protocol, protocol_end
+from tactilereflex_gym.sim.protocol import (
+    GRASP_PERTURB_HOLD_S,
+    Protocol,
+    grasp_perturb_protocol,
+    protocol_end,
+)
 
 ERR_SCALE = "perturbation_scale={value!r} must be a finite number in [0, 5]"
 
@@ -27,7 +32,7 @@ class GraspPerturbEnv(TactileReflexSimEnv):
     def _on_reset(self) -> None:
         self.protocol = grasp_perturb_protocol(self.np_random, self.perturbation_scale, self.world.spec.height)
         self.world.external_force = self.protocol
-        self.episode_s = protocol_end(self.protocol) if self._init_kwargs["episode_s"] is None else self.episode_s
+        self.episode_s = protocol_end(self.protocol, GRASP_PERTURB_HOLD_S) if self._init_kwargs["episode_s"] is None else self.episode_s
 
     def timeline(self):
         return self.protocol.timeline()

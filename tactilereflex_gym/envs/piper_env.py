@@ -8,8 +8,8 @@ joint limits and to ``max_joint_step`` rad per step from the last target.
 Lifecycle (each step logged): ``connect()`` opens CAN and cameras, ``enable()`` enables the motors
 in CAN/MOVE J mode, ``home()`` moves to ``home_qpos`` with the gripper open, ``close()`` leaves the
 robot in the safe state: no further motion commands (the arm holds its last target, motors stay
-enabled so it does not fall), the gripper holds its current opening at an effort no higher than the
-last command, then the CAN link and camera threads are stopped. ``with PiperEnv(...) as env:``
+enabled so it does not fall), the gripper holds its current opening at the last commanded effort (not
+raised, not lowered), then the CAN link and camera threads are stopped. ``with PiperEnv(...) as env:``
 guarantees ``close()`` even after an exception.
 
 A :class:`~tactilereflex_gym.hardware.watchdog.SafetySupervisor` thread watches CAN feedback age,
@@ -48,6 +48,9 @@ ERR_CONTROL_HZ = "control_hz={value!r} must be a finite number > 0"
 ERR_NOT_CONNECTED = "PiperEnv is not connected: call reset() (or connect()) before step()"
 WARN_STEP_AFTER_END = "step() called after the episode ended ({reason}); call reset()"
 
+QPOS_MARGIN = 0.1
+"""rad beyond the joint limits that the arm_qpos observation bounds allow (as in sim_base)."""
+
 DEFAULT_HOME = (0.0, 0.4, -0.6, 0.0, 0.2, 0.0)
 """Home pose (rad): inside all joint limits, gripper in front of the base."""
 
@@ -66,8 +69,9 @@ class PiperEnv(gymnasium.Env):
         joint_limits: 6 (low, high) rad; default: the Piper's limits.
         max_joint_step: largest joint target change per step (rad).
         stroke_range / effort_range: gripper command limits (m / effort counts).
-        effort_to_force: newtons per effort count, for ``info["gripper_force_n"]`` (calibrate on your
-            gripper; the default is the nominal 0.001 N*m per count over a ~1 cm moment arm).
+        effort_to_force: newtons of grip force per effort count, for ``info["gripper_force_n"]``; the
+            default is the simulator's (``sim.scene.EFFORT_TO_FORCE``, 1200 counts -> 1.2 N); measure
+            yours with a force gauge between the fingers.
         home_qpos / home_on_reset: where reset() moves the arm (with the gripper open).
         max_episode_s: episodes truncate after this long.
         sync_tolerance: left/right frame time difference (s) above which ``info["tactile_sync_ok"]`` is False.
@@ -90,7 +94,7 @@ class PiperEnv(gymnasium.Env):
         max_joint_step: float = 0.05,
         stroke_range: tuple[float, float] = (0.0, STROKE_MAX_M),
         effort_range: tuple[float, float] = (0.0, EFFORT_MAX),
-        effort_to_force: float = 0.1,
+        effort_to_force: float = 1.0e-3,
         home_qpos: Sequence[float] = DEFAULT_HOME,
         home_on_reset: bool = True,
         max_episode_s: float = 60.0,
@@ -135,7 +139,9 @@ class PiperEnv(gymnasium.Env):
         self.action_space = spaces.Box(lo, hi, dtype=np.float32)
         h, w = self.policy_tactile_size or self.tactile_size
         self.observation_space = spaces.Dict({
-            "arm_qpos": spaces.Box(limits[:, 0].astype(np.float32), limits[:, 1].astype(np.float32), dtype=np.float32),
+            # same margin as the MuJoCo envs: a measured joint may sit slightly past its command limit
+            "arm_qpos": spaces.Box(limits[:, 0].astype(np.float32) - QPOS_MARGIN,
+                                   limits[:, 1].astype(np.float32) + QPOS_MARGIN, dtype=np.float32),
             "gripper": spaces.Box(np.float32([0.0, 0.0]), np.float32([STROKE_MAX_M, EFFORT_MAX]), dtype=np.float32),
             "tactile": spaces.Box(0, 255, (2, h, w), np.uint8),
         })
@@ -243,6 +249,7 @@ class PiperEnv(gymnasium.Env):
         self._t0 = time.monotonic()
         self._next_tick = self._t0 + self.period
         self._wait_tick()
+        self.supervisor.max_poll_gap = 0.0  # report the gaps of this episode only
         fault = self.supervisor.check_now()
         if fault is not None:
             raise RuntimeError(ERR_RESET_FAULT.format(reason=fault.reason))
@@ -332,7 +339,7 @@ class PiperEnv(gymnasium.Env):
                 tactile[i] = img
         stroke = float(np.clip(fb.stroke, 0.0, STROKE_MAX_M)) if math.isfinite(fb.stroke) else 0.0
         effort = float(np.clip(fb.effort, 0.0, EFFORT_MAX)) if math.isfinite(fb.effort) else 0.0
-        q = np.clip(np.nan_to_num(fb.q), self.joint_limits[:, 0], self.joint_limits[:, 1])
+        q = np.clip(np.nan_to_num(fb.q), self.joint_limits[:, 0] - QPOS_MARGIN, self.joint_limits[:, 1] + QPOS_MARGIN)
         obs = {
             "arm_qpos": q.astype(np.float32),
             "gripper": np.float32([stroke, effort]),

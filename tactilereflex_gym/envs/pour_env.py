@@ -60,6 +60,11 @@ class PourEnv(TactileReflexSimEnv):
         return np.concatenate([d["q"][k], [d["stroke"][k], d["effort"][k]]]).astype(np.float32)
 
     def timeline(self):
+        if getattr(self, "_timeline", None) is None:
+            self._timeline = self._phase_timeline()
+        return self._timeline
+
+    def _phase_timeline(self) -> list[tuple[float, float, str]]:
         demo = _load_demo()
         t = demo["t"] / self.speed
         out, start = [], 0

@@ -334,7 +334,8 @@ class TactileReflexSimEnv(gym.Env):
             "prev_totals": self._prev_totals,
             "flags": self._terminal_flags,
             "extra": self._extra_state(),
-            "sensor_rng": getattr(self.sensor, "_rng", None),
+            # The tactile model has memory (gel shear state, noise stream): keep the whole object.
+            "sensor": self.sensor,
         }
 
     def __setstate__(self, st: dict) -> None:
@@ -343,8 +344,8 @@ class TactileReflexSimEnv(gym.Env):
         if st["rng"] is not None:
             self.np_random = np.random.Generator(np.random.PCG64())
             self.np_random.bit_generator.state = st["rng"]
-        if self.sensor is not None and st["sensor_rng"] is not None:
-            self.sensor._rng = st["sensor_rng"]
+        if st["sensor"] is not None:
+            self.sensor = st["sensor"]
         self._frames = st["frames"]
         self._prev_totals = st["prev_totals"]
         self._terminal_flags = st["flags"]

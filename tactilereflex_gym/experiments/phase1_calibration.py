@@ -15,9 +15,11 @@ Reusable pieces (the real-robot calibration uses (a) and (c) with camera frames 
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import logging
 import math
+import warnings
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -27,6 +29,7 @@ import numpy as np
 
 from tactilereflex_gym.reflex import ReflexParams, TactileProxies
 from tactilereflex_gym.reflex.calibration import (
+    ERR_COP_OVERLAP,
     CalibrationRecording,
     CalibrationResult,
     NoiseFloor,
@@ -49,6 +52,7 @@ ERR_NOT_STARTED = "ProtocolRecorder.add() before start(): record no-contact fram
 ERR_ALREADY_STARTED = "ProtocolRecorder.add_noise_frame() after start(): the noise floor is already fixed"
 ERR_EMPTY = "ProtocolRecorder has no protocol frames: nothing to calibrate"
 ERR_EPISODES = "episodes must be a positive integer, got {value!r}"
+WARN_THETA_C_FALLBACK = "{reason}; calibrated the other thresholds and kept the base theta_c"
 ERR_ENV_MISSING = (
     "the simulated calibration protocol needs the env {env_id} ({exc}); install the full package or run "
     "`tactilereflex calibrate --real` on the robot"
@@ -71,6 +75,9 @@ PAPER_RELEASE_DCY = {"soft": (-29.0, -10.0), "hard": (-3.6, -3.0)}
 """Paper Exp. 3: range of dC_y in press-release trials (px)."""
 
 MIN_NOISE_FRAMES = 8
+PROTOCOL_VOLUME_ML = 45.0
+"""Water in the cup during the protocol (the pour task's default fill): an empty 4 g soft cup
+hardly loads the gel at liftoff, which is the transient that separates slip from noise."""
 HOLD_EFFORT = {"soft": 2500.0, "hard": 4000.0}
 """Holding effort of the simulated protocol (Piper counts): enough that the protocol's pushes and
 presses do not drop the cup, below the soft cup's yield (about 3.3 N)."""
@@ -204,24 +211,37 @@ def _sim_parts(env) -> tuple[Any, Any]:
 class ScriptedGrasp:
     """The protocol's gripper commands: close like the reflex's CLOSING state, then hold.
 
-    Closing: the stroke command steps down by ``close_step`` per cycle from the measured stroke at
-    ``effort`` (slower than the reflex's 2 mm, so that the first contact frame samples the onset of
-    contact, which is what f_stop is derived from); once both sensors have been in contact for ``settle_cycles`` cycles, the command is
-    fixed ``squeeze_m`` inside the measured stroke, so the hold is effort-limited (as on the Piper).
-    The arm keeps its pose. Thresholds are not needed for any of this (they are being calibrated).
+    Closing: the stroke command steps down from the measured stroke at ``effort``, by
+    ``approach_step`` while the pads are still more than ``approach_margin_m`` away from the cup
+    (sim only: the cup size is read from the env's world when it exposes one), then by
+    ``close_step`` (slower than the reflex's 2 mm, so that the first contact frame samples the
+    onset of contact, which is what f_stop is derived from). Once both sensors have been in
+    contact for ``settle_cycles`` cycles, the command is fixed ``squeeze_m`` inside the measured
+    stroke, so the hold is effort-limited (as on the Piper). The arm keeps its pose. No threshold
+    is needed for any of this (they are being calibrated).
     """
 
     def __init__(self, effort: float = 1200.0, close_step: float = 0.0005, squeeze_m: float = 0.003,
-                 settle_cycles: int = 2) -> None:
+                 settle_cycles: int = 2, approach_step: float = 0.004, approach_margin_m: float = 0.002) -> None:
         self.effort = float(effort)
         self.close_step = float(close_step)
         self.squeeze_m = float(squeeze_m)
         self.settle_cycles = int(settle_cycles)
+        self.approach_step = float(approach_step)
+        self.approach_margin_m = float(approach_margin_m)
         self.reset()
 
     def reset(self) -> None:
         self.hold_stroke: float | None = None
+        self.hold_age = -1
+        """Cycles since the hold command was set (-1 while closing)."""
         self._dual = 0
+
+    @staticmethod
+    def _cup_width(env) -> float | None:
+        spec = getattr(getattr(env.unwrapped, "world", None), "spec", None)
+        radius = getattr(spec, "radius", None)
+        return None if radius is None else 2.0 * float(radius)
 
     def __call__(self, env, reading) -> np.ndarray:
         u = env.unwrapped
@@ -230,7 +250,13 @@ class ScriptedGrasp:
             self._dual = self._dual + 1 if reading is not None and reading.dual_contact else 0
             if self._dual >= self.settle_cycles:
                 self.hold_stroke = max(0.0, stroke - self.squeeze_m)
-        target = self.hold_stroke if self.hold_stroke is not None else max(0.0, stroke - self.close_step)
+        if self.hold_stroke is not None:
+            self.hold_age += 1
+            target = self.hold_stroke
+        else:
+            width = self._cup_width(env)
+            far = width is not None and stroke - self.approach_step > width + self.approach_margin_m
+            target = max(0.0, stroke - (self.approach_step if far else self.close_step))
         arm = u.home_arm_action() if hasattr(u, "home_arm_action") else np.zeros(6, np.float32)
         return np.concatenate([np.asarray(arm, np.float32), np.array([target, self.effort], np.float32)])
 
@@ -254,6 +280,8 @@ def drive_sim_protocol(
     policy: Callable | None = None,
     progress: bool = True,
     stats: SimProtocolStats | None = None,
+    liftoff_slip_frames: int = 3,
+    settle_frames: int = 6,
 ) -> SimProtocolStats:
     """Run one protocol episode per seed into ``recorder``.
 
@@ -262,6 +290,12 @@ def drive_sim_protocol(
     are labelled with ``info["event"]``; the cycles from the first step until the first ``static``
     frame are labelled ``closing`` (the env's ``none``), which the core uses for f_stop.
     ``policy(env, last_reading) -> action`` drives the gripper (default :class:`ScriptedGrasp`).
+
+    Slip labels: the env's privileged ``slip_true`` (cup-vs-pad speed), and, as in the paper's
+    Exp. 2 where every liftoff counts as a slip event, the first ``liftoff_slip_frames`` frames of
+    each liftoff (the weight transfer onto the gel); 0 keeps the env's label only. ``static``
+    frames within ``settle_frames`` cycles of the policy's hold command (``policy.hold_age``) are
+    labelled ``settle``: the grasp is still settling, which is not the sensor's noise.
     """
     from tqdm.auto import tqdm
 
@@ -290,6 +324,7 @@ def drive_sim_protocol(
         seen_static = False
         done = False
         reading = None
+        prev_label, run = None, 0
         if hasattr(policy, "reset"):
             policy.reset()
         while not done:
@@ -298,11 +333,17 @@ def drive_sim_protocol(
             event = str(info.get("event", "none"))
             seen_static = seen_static or event == "static"
             label = "closing" if (not seen_static and event == "none") else event
+            age = getattr(policy, "hold_age", None)
+            if label == "static" and age is not None and age < settle_frames:
+                label = "settle"
+            run = run + 1 if label == prev_label else 0
+            prev_label = label
+            slip = bool(info.get("slip_true", False)) or (label == "liftoff" and run < liftoff_slip_frames)
             left, right = u.tactile_frames()
-            reading = recorder.add(left, right, label, bool(info.get("slip_true", False)), episode=ep)
+            reading = recorder.add(left, right, label, slip, episode=ep)
             stats.frames += 1
             stats.event_frames[label] = stats.event_frames.get(label, 0) + 1
-            stats.slip_frames += bool(info.get("slip_true", False))
+            stats.slip_frames += slip
             bar.update(1)
         stats.dropped += bool(info.get("dropped", False))
         stats.unstable += bool(info.get("physics_unstable", False))
@@ -337,7 +378,7 @@ def run_sim_calibration(
 
     try:
         register_envs()
-        kwargs = dict(cup=cup, static_hold_s=static_hold_s, **(env_kwargs or {}))
+        kwargs = dict(cup=cup, static_hold_s=static_hold_s, volume_ml=PROTOCOL_VOLUME_ML, **(env_kwargs or {}))
         if tactile is not None:
             kwargs["tactile"] = tactile
         env = gymnasium.make(ENV_ID, **kwargs)
@@ -384,11 +425,49 @@ def _f(x: float | None, fmt: str = ".3f") -> str:
     return "---" if x is None or (isinstance(x, float) and not math.isfinite(x)) else format(x, fmt)
 
 
-def comparison_tables(result: CalibrationResult, rec: CalibrationRecording, cup: str | None) -> str:
+def release_drops(rec: CalibrationRecording, plateau_frames: int = 3) -> np.ndarray:
+    """CoP drop of each press-release: min C_y over the release run minus the mean C_y of the last
+    ``plateau_frames`` press frames before it (px; negative = centre of pressure moved up)."""
+    out = []
+    cop = rec.cop_y_mean
+    for a, b in _label_runs(rec, "release"):
+        pre = cop[max(0, a - plateau_frames):a]
+        if a > 0 and rec.event[a - 1] == "press" and np.isfinite(pre).any() and np.isfinite(cop[a:b]).any():
+            out.append(float(np.nanmin(cop[a:b]) - np.nanmean(pre)))
+    return np.asarray(out)
+
+
+def _label_runs(rec: CalibrationRecording, label: str) -> list[tuple[int, int]]:
+    flag = rec.event == label
+    runs, start = [], None
+    for i, f in enumerate(flag):
+        new_ep = i > 0 and rec.episode[i] != rec.episode[i - 1]
+        if start is not None and (not f or new_ep):
+            runs.append((start, i))
+            start = None
+        if f and start is None:
+            start = i
+    if start is not None:
+        runs.append((start, len(flag)))
+    return runs
+
+
+def liftoff_peaks(rec: CalibrationRecording) -> np.ndarray:
+    """Peak in-contact S_y of each liftoff run, whatever its slip label (paper tab:cross_material)."""
+    sy = np.where(rec.in_contact, rec.sy_raw, np.nan)
+    peaks = [float(np.nanmax(sy[a:b])) for a, b in _label_runs(rec, "liftoff") if np.isfinite(sy[a:b]).any()]
+    return np.asarray(peaks)
+
+
+def comparison_tables(result: CalibrationResult, rec: CalibrationRecording, cup: str | None,
+                      fallbacks: list[str] | None = None) -> str:
     """Markdown: calibrated thresholds and S_y separation next to the paper's tables."""
     p = result.params
     paper = PAPER_THRESHOLDS.get(cup or "", {})
-    lines = [f"## Comparison with the paper ({cup or 'unknown'} cup)", "",
+    lines = [f"## Comparison with the paper ({cup or 'unknown'} cup)", ""]
+    for note in fallbacks or []:
+        lines += [f"**Warning:** {note}", ""]
+    lines += [
              "### Thresholds (paper `tab:thresholds`, real MC-Tac sensors)", "",
              "| parameter | simulation | paper | derived |", "|---|---|---|---|"]
     for name in ("theta_s", "theta_q", "theta_c", "f_lim", "f_stop"):
@@ -413,17 +492,20 @@ def comparison_tables(result: CalibrationResult, rec: CalibrationRecording, cup:
               f"| held-out | {ho.theta_s:.4f} | {_pct(ho.tpr)} | {_pct(ho.fpr)} | {ho.n_events} | {ho.n_frames} |",
               f"| in-sample | {ins.theta_s:.4f} | {_pct(ins.tpr)} | {_pct(ins.fpr)} | {ins.n_events} | {ins.n_frames} |",
               "", "Paper: theta_s = 0.20 gives 100% TPR and 0% FPR (>= 100 slip events, ~6500 static frames).", ""]
-    lift = [r for r in separation_by_source(rec) if r.source == "liftoff"]
+    lift = liftoff_peaks(rec)
     dips = result.samples.get("release_dips", np.array([]))
+    drops = release_drops(rec)
     lines += ["### Event response (paper `tab:cross_material`)", "",
               "| metric | simulation | paper |", "|---|---|---|"]
     if cup in PAPER_LIFTOFF_PEAKS:
         lo, hi = PAPER_LIFTOFF_PEAKS[cup]
-        sim = f"{lift[0].weakest:.2f}-{lift[0].strongest:.2f}" if lift else "---"
+        sim = f"{lift.min():.2f}-{lift.max():.2f} (n={lift.size})" if lift.size else "---"
         lines.append(f"| liftoff S_y peak | {sim} | {lo:.2f}-{hi:.2f} |")
         lo, hi = PAPER_RELEASE_DCY[cup]
-        sim = f"{dips.min():.1f} to {dips.max():.1f} px" if dips.size else "---"
-        lines.append(f"| release dC_y | {sim} | {lo:.1f} to {hi:.1f} px |")
+        sim = f"{dips.min():.1f} to {dips.max():.1f} px (n={dips.size})" if dips.size else "---"
+        lines.append(f"| release dC_y vs background reference (theta_c rule) | {sim} | {lo:.1f} to {hi:.1f} px |")
+        sim = f"{drops.min():.1f} to {drops.max():.1f} px (n={drops.size})" if drops.size else "---"
+        lines.append(f"| release CoP drop from the press plateau | {sim} | {lo:.1f} to {hi:.1f} px |")
     static = (rec.event == "static") & rec.in_contact.all(axis=1)
     if static.any():
         fn = rec.fn_raw[static]
@@ -477,6 +559,7 @@ def calibrate_and_write(
     cup: str | None = None,
     base: ReflexParams | None = None,
     meta: dict | None = None,
+    allow_theta_c_fallback: bool = True,
     **calibrate_kwargs,
 ) -> tuple[CalibrationResult, dict[str, Path]]:
     """Calibrate from ``recording`` and write everything into ``out_dir``.
@@ -484,14 +567,34 @@ def calibrate_and_write(
     Files: params.json (``ReflexParams.load``-able), report.txt / report.md (with the paper
     comparison appended), calibration.png, comparison.md, comparison.png, recording.npz and
     protocol.json (``meta``). Raises the core's ``ValueError`` when the data cannot support a
-    threshold (e.g. noise and slip overlap).
+    threshold (e.g. noise and slip overlap). Only when the load-decrease dips overlap the static
+    CoP noise (``ERR_COP_OVERLAP``) and ``allow_theta_c_fallback`` is set, the other thresholds
+    are still calibrated and theta_c keeps the base value, flagged in the report, in
+    ``params.notes["theta_c_fallback"]`` and with a warning.
     """
     out = Path(out_dir)
-    result = calibrate_thresholds(recording, base=base, **calibrate_kwargs)
+    out.mkdir(parents=True, exist_ok=True)
+    # the recording and protocol go first, so a failed calibration can still be inspected
+    rec_path = recording.save(out / "recording.npz")
+    proto_path = out / "protocol.json"
+    proto_path.write_text(json.dumps(meta or {}, indent=2, default=str) + "\n")
+    fallbacks: list[str] = []
+    try:
+        result = calibrate_thresholds(recording, base=base, **calibrate_kwargs)
+    except ValueError as exc:
+        if not (allow_theta_c_fallback and str(exc).startswith(ERR_COP_OVERLAP.split("{")[0])):
+            raise
+        # theta_c alone cannot be placed: calibrate the rest and keep the base theta_c, saying so
+        warnings.warn(WARN_THETA_C_FALLBACK.format(reason=exc), stacklevel=2)
+        fallbacks.append(f"theta_c not derived, base value kept: {exc}")
+        relabelled = dataclasses.replace(
+            recording, event=np.where(recording.event == "release", "release_unusable", recording.event))
+        result = calibrate_thresholds(relabelled, base=base, **calibrate_kwargs)
+        result.params.notes["theta_c_fallback"] = str(exc)
     if cup is not None:
         result.params.notes["cup"] = cup
     paths = result.write(out)
-    table = comparison_tables(result, recording, cup)
+    table = comparison_tables(result, recording, cup, fallbacks)
     paths["comparison"] = out / "comparison.md"
     paths["comparison"].write_text(f"# Phase 1 calibration vs paper\n\n{table}")
     with open(paths["markdown"], "a") as fh:
@@ -501,7 +604,6 @@ def calibrate_and_write(
     png = _comparison_png(result, cup, out / "comparison.png")
     if png is not None:
         paths["comparison_png"] = png
-    paths["recording"] = recording.save(out / "recording.npz")
-    paths["protocol"] = out / "protocol.json"
-    paths["protocol"].write_text(json.dumps(meta or {}, indent=2, default=str) + "\n")
+    paths["recording"] = rec_path
+    paths["protocol"] = proto_path
     return result, paths

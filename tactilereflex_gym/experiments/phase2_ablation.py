@@ -27,6 +27,7 @@ from tactilereflex_gym.experiments.trial import (
     make_env,
     nanmax,
     run_episode,
+    sim_env_kwargs,
     wrap_env,
 )
 from tactilereflex_gym.experiments.video import VideoRecorder
@@ -94,10 +95,13 @@ def hold_policy(env, params: ReflexParams):
 def run_ablation_trial(spec: TrialSpec) -> TrialResult:
     """One seeded GraspPerturb episode under config ``spec.condition`` (worker entry point)."""
     params = ReflexParams.load(spec.params_path)
+    env_id = spec.options.get("env_id", ENV_ID)
     env_kwargs = dict(spec.options.get("env_kwargs", {}))
+    if env_id == ENV_ID:  # our MuJoCo env: tactile images at the calibrated resolution
+        env_kwargs = sim_env_kwargs(params, env_kwargs)
     if spec.video_path:
         env_kwargs.setdefault("render_mode", "rgb_array")
-    env = wrap_env(make_env(spec.options.get("env_id", ENV_ID), cup=spec.cup, **env_kwargs), spec.condition, params)
+    env = wrap_env(make_env(env_id, cup=spec.cup, **env_kwargs), spec.condition, params)
     video = None
     if spec.video_path:
         hz = float(getattr(env.unwrapped, "control_hz", 1.0 / getattr(env.unwrapped, "control_dt", 1.0 / 12.0)))

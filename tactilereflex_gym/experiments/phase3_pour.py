@@ -36,6 +36,7 @@ from tactilereflex_gym.experiments.trial import (
     nanmax,
     nanmin,
     run_episode,
+    sim_env_kwargs,
     wrap_env,
 )
 from tactilereflex_gym.experiments.video import VideoRecorder
@@ -88,7 +89,8 @@ def pour_metrics(
     ``success``: water entered the target (``water_poured_ml`` >= the env's ``MIN_POURED_ML`` at the
     end) with no drop and no irreversible deformation at any step. ``slip_pct``: execution frames where a sensor in contact has raw
     S_y >= theta_s. ``fn_min_weaker``: the minimum raw F_n of the sensor with the lower mean F_n.
-    ``drift_max_deg``: the largest |drift angle| of the cup in the grip (privileged).
+    ``drift_max_deg``: the largest |drift angle| of the cup in the grip (privileged), over the frames
+    before any drop.
     """
     min_poured = min_poured_ml() if min_poured is None else float(min_poured)
     ex = execution_mask(series, hold_s)
@@ -107,6 +109,8 @@ def pour_metrics(
         fn_min_weaker, weaker_side = nanmin(weaker), ("L" if weaker is fn_l else "R")
     else:
         fn_min_weaker, weaker_side = math.nan, ""
+    # the drift of the cup *in the grip* means nothing once it has left the grip
+    held = np.cumsum(np.nan_to_num(series["dropped"], nan=0.0) > 0.5) == 0
     drift = np.abs(series["drift_angle_deg"])
     return {
         "success": bool(poured >= min_poured and not dropped and not deformed and not unstable and n_ex > 0),
@@ -122,8 +126,8 @@ def pour_metrics(
         "fn_min_weaker": fn_min_weaker,
         "weaker_side": weaker_side,
         "fn_peak": nanmax(series["fn_ema_max"][ex]),
-        "drift_max_deg": nanmax(drift[ex]) if n_ex else math.nan,
-        "drift_final_deg": float(drift[-1]) if drift.size else math.nan,
+        "drift_max_deg": nanmax(drift[ex & held]) if (ex & held).any() else math.nan,
+        "drift_final_deg": float(drift[held][-1]) if held.any() else math.nan,
         "n_slip": count_or_sum(series, "n_slip", "fired_slip"),
         "n_release": count_or_sum(series, "n_release", "fired_release"),
         "n_protect": count_or_sum(series, "n_protect", "fired_protect"),
@@ -158,10 +162,12 @@ def demo_policy(demo: Any, control_hz: float):
 def run_pour_trial(spec: TrialSpec) -> TrialResult:
     """One seeded pour under ``spec.condition`` at ``spec.volume_ml`` (worker entry point)."""
     params = ReflexParams.load(spec.params_path)
+    env_id = spec.options.get("env_id", ENV_ID)
     env_kwargs = dict(spec.options.get("env_kwargs", {}))
+    if env_id == ENV_ID:  # our MuJoCo env: tactile images at the calibrated resolution
+        env_kwargs = sim_env_kwargs(params, env_kwargs)
     if spec.video_path:
         env_kwargs.setdefault("render_mode", "rgb_array")
-    env_id = spec.options.get("env_id", ENV_ID)
     if spec.options.get("speed", 1.0) != 1.0:
         env_kwargs.setdefault("speed", float(spec.options["speed"]))
     base = make_env(env_id, cup=spec.cup, volume_ml=spec.volume_ml, **env_kwargs)
@@ -273,7 +279,8 @@ def run_pour(
         "csv": report.write_csv(rows, outp / "trials.csv"),
         "table": report.write_markdown(header + table, outp / "table.md", title="Phase 3 pouring"),
         "figure": plots.pour_figure(by_vol, params, outp / "pour_timeseries.png",
-                                    title=f"Pour ({cup} cup): frozen effort vs reflex (config D)"),
+                                    title=f"Pour ({cup} cup): frozen effort vs reflex (config D)",
+                                    timeline=results[0].timeline if results else ()),
         "series": report.save_series(results, outp / "series.npz"),
     }
     for r in results:

@@ -44,12 +44,13 @@ def _events(ax, series: Mapping[str, np.ndarray]) -> None:
 
 
 EVENT_COLOURS = {"liftoff": "tab:blue", "pull": "tab:red", "press": "tab:purple", "release": "tab:green",
-                 "push": "tab:orange"}
+                 "push": "tab:orange", "lift": "tab:blue", "tilt": "tab:orange", "pour": "tab:cyan",
+                 "return": "tab:purple"}
 
 
 def _shade(ax, timeline: Sequence[tuple[float, float, str]]) -> None:
     for t0, t1, event in timeline:
-        if event in ("none", "static"):
+        if event in ("none", "static", "end", "grasp") or t1 <= t0:
             continue
         colour = next((c for k, c in EVENT_COLOURS.items() if k in event), "0.5")
         ax.axvspan(t0, t1, color=colour, alpha=0.08, lw=0)
@@ -57,7 +58,7 @@ def _shade(ax, timeline: Sequence[tuple[float, float, str]]) -> None:
 
 def _label_events(ax, timeline: Sequence[tuple[float, float, str]]) -> None:
     for t0, t1, event in timeline:
-        if event not in ("none", "static"):
+        if event not in ("none", "static", "end") and t1 > t0:
             ax.text(0.5 * (t0 + t1), 1.0, event, transform=ax.get_xaxis_transform(), ha="center", va="bottom",
                     fontsize=6, color="0.3")
 
@@ -73,7 +74,8 @@ def ablation_figure(
     (same seed in every column) shaded behind every panel."""
     plt = _pyplot()
     configs = sorted(series_by_config)
-    fig, axes = plt.subplots(4, len(configs), figsize=(3.4 * len(configs), 8.5), sharex="col", squeeze=False)
+    fig, axes = plt.subplots(4, len(configs), figsize=(3.4 * len(configs), 8.5), sharex="col", sharey="row",
+                             squeeze=False)
     for j, cfg in enumerate(configs):
         s = series_by_config[cfg]
         t = s["t"]
@@ -116,8 +118,10 @@ def pour_figure(
     params: ReflexParams,
     path: str | Path,
     title: str = "",
+    timeline: Sequence[tuple[float, float, str]] = (),
 ) -> Path:
-    """``series[volume][condition]`` = list of per-trial time series; every trial drawn thin."""
+    """``series[volume][condition]`` = list of per-trial time series; every trial drawn thin; the
+    demonstration's phases (grasp, lift, tilt, pour, return) shaded."""
     plt = _pyplot()
     volumes = sorted(series)
     fig, axes = plt.subplots(3, len(volumes), figsize=(5.0 * len(volumes), 8.0), sharex="col", squeeze=False)
@@ -129,7 +133,10 @@ def pour_figure(
                 axes[0, j].plot(s["t"], s["drift_angle_deg"], color=colour, lw=1, alpha=0.7, label=lab)
                 axes[1, j].plot(s["t"], s["effort"], color=colour, lw=1, alpha=0.7, label=lab)
                 axes[2, j].plot(s["t"], s["water_poured_ml"], color=colour, lw=1, alpha=0.7, label=lab)
-        axes[0, j].set_title(f"{vol:g} ml")
+        axes[0, j].set_title(f"{vol:g} ml", pad=12)
+        _label_events(axes[0, j], timeline)
+        for ax in axes[:, j]:
+            _shade(ax, timeline)
         axes[1, j].axhline(params.e_max, color="0.6", ls=":", lw=0.8)
         axes[2, j].set_xlabel("time (s)")
         axes[0, j].legend(loc="upper left", fontsize=8)

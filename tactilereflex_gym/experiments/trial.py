@@ -44,6 +44,37 @@ def make_env(env_id: str, **kwargs: Any):
     return cls(**kwargs)
 
 
+TACTILE_NOTE_KEYS = ("tactile_resolution", "resolution")
+"""Keys of ``ReflexParams.notes`` under which a calibration records the tactile image size
+(``[width, height]``): thresholds in pixels only hold at the resolution they were calibrated at."""
+
+
+def tactile_resolution(params: ReflexParams) -> tuple[int, int] | None:
+    """(width, height) the parameters were calibrated at, when the calibration recorded it."""
+    for key in TACTILE_NOTE_KEYS:
+        value = params.notes.get(key)
+        if value is None:
+            continue
+        try:
+            w, h = (int(v) for v in value)
+        except (TypeError, ValueError):
+            continue
+        if w > 0 and h > 0:
+            return w, h
+    return None
+
+
+def sim_env_kwargs(params: ReflexParams, env_kwargs: Mapping[str, Any]) -> dict[str, Any]:
+    """``env_kwargs`` plus a tactile model at the calibrated resolution (unless one is given)."""
+    out = dict(env_kwargs)
+    res = tactile_resolution(params)
+    if res is not None and "tactile" not in out and res != (640, 480):
+        from tactilereflex_gym.sim.tactile import TactileConfig
+
+        out["tactile"] = TactileConfig(width=res[0], height=res[1])
+    return out
+
+
 def wrap_env(env, condition: str, params: ReflexParams, hold_s: float = 2.0):
     """``"frozen"`` -> FrozenEffortWrapper; ``"A"``-``"D"`` or ``"reflex"`` (= D) -> TactileReflexWrapper."""
     try:

@@ -135,7 +135,8 @@ class PiperLink:
         except Exception as exc:  # noqa: BLE001 - the SDK wraps everything in ConnectionError
             _drop_singleton(sdk, self.channel)
             raise ConnectionError(
-                ERR_CAN_OPEN.format(channel=self.channel, bustype=self.bustype, reason=exc.__cause__ or exc)
+                ERR_CAN_OPEN.format(channel=self.channel, bustype=self.bustype,
+                                    reason=str(exc.__cause__ or exc.__context__ or exc).rstrip("."))
             ) from exc
         wrapper = sdk.GetCanBus()
         if wrapper is None or getattr(wrapper, "recv_bus", None) is None or getattr(wrapper, "send_bus", None) is None:
@@ -241,17 +242,16 @@ class PiperLink:
         """Latch: refuse further motion, hold the gripper where it is without raising effort.
 
         Joint targets are not re-sent (the arm stays at its last target). The gripper is told to
-        hold the last measured opening at ``min(last commanded effort, measured effort)``.
-        Returns the (stroke, effort) sent. Safe to call repeatedly and from any thread.
+        hold the last measured opening at the last commanded effort: never more squeeze, and not less
+        either (a held object must not drop because a camera failed). Returns the (stroke, effort)
+        sent. Safe to call repeatedly and from any thread.
         """
         with self._cmd_lock:
             first = self._latched is None
             self._latched = self._latched or reason
             fb = self.feedback() if self._sdk is not None else None
-            stroke = fb.stroke if fb is not None else (self.stroke_cmd or 0.0)
-            effort = self.effort_cmd
-            if fb is not None and math.isfinite(fb.effort):
-                effort = min(effort, max(fb.effort, 0.0))
+            stroke = fb.stroke if fb is not None and math.isfinite(fb.stroke) else (self.stroke_cmd or 0.0)
+            effort = max(self.effort_cmd, 0.0) if math.isfinite(self.effort_cmd) else 0.0
             if self._sdk is not None:
                 try:
                     self._sdk.GripperCtrl(stroke_to_sdk(stroke), effort_to_sdk(effort), P.GRIPPER_CODE_ENABLE, 0)

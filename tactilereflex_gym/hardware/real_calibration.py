@@ -42,6 +42,7 @@ ERR_CONTACT_LOST = (
     "re-seat the object so that both gels touch it, then calibrate again"
 )
 ERR_WATCHDOG = "calibration stopped by the watchdog: {reason}; fix the cause and calibrate again"
+DRY_RUN_MASS_KG = 0.06
 STEPS = ("no_contact", "place_object", "remove_support", "replace_support", "press", "end_press", "done")
 
 
@@ -270,7 +271,6 @@ def run_real_calibration(args: argparse.Namespace, prompter: Prompter | None = N
     if getattr(args, "dry_run", False):
         env, node, scene = _dry_run_env(size, hz, watchdog)
         prompter = prompter or ScenePrompter(scene, say)
-        cfg.effort = cfg.effort if cfg.effort is not None else 1800.0  # the toy object slides out below ~1650
     else:
         env = PiperEnv(can_channel=_arg(args, "can_channel", None) or _arg(args, "can", "can0"),
                        can_bustype="socketcan", cameras=_cameras_from_args(args), tactile_size=size,
@@ -296,6 +296,7 @@ class ScenePrompter:
     """Answers the prompts by acting on a :class:`SyntheticGraspScene` (dry runs and tests)."""
 
     def __init__(self, scene, say: Callable[[str], None] = print, press_n: float = 0.8) -> None:
+        """``press_n``: the press from below as a fraction of the object's weight."""
         self.scene, self.say, self.press_n = scene, say, press_n
         self.steps: list[str] = []
 
@@ -308,7 +309,7 @@ class ScenePrompter:
             self.scene.press(0.0)
             self.scene.support()
         elif step == "press":
-            self.scene.press(self.press_n)
+            self.scene.press(self.press_n * self.scene.mass_kg * 9.81)
         elif step == "end_press":
             self.scene.press(0.0)
             self.scene.support()
@@ -322,7 +323,8 @@ def _dry_run_env(size: tuple[int, int], control_hz: float, watchdog=None):
 
     channel = f"tactilereflex-calib-{uuid.uuid4().hex[:8]}"
     node = SimulatedPiperNode(channel, initial_q=np.asarray(DEFAULT_HOME)).start()
-    scene = SyntheticGraspScene(node, shape=size, seed=0)
+    # a light object: at e_init the grip carries it through the unloads (only the liftoff jolt slips)
+    scene = SyntheticGraspScene(node, shape=size, seed=0, mass_kg=DRY_RUN_MASS_KG)
     cams = (RenderedSource("left", scene.render_left), RenderedSource("right", scene.render_right))
     try:
         env = PiperEnv(can_channel=channel, can_bustype="virtual", cameras=cams, tactile_size=size,

@@ -163,6 +163,7 @@ class SafetySupervisor:
         self.on_fault = on_fault
         self._fault: Fault | None = None
         self._lock = threading.Lock()
+        self._check_lock = threading.Lock()  # the poll thread and the control loop both call check_now
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self.max_poll_gap = 0.0
@@ -193,13 +194,14 @@ class SafetySupervisor:
 
     def check_now(self) -> Fault | None:
         """Evaluate once in the calling thread (also used by the poll loop)."""
-        now = time.monotonic()
-        try:
-            fault = self.watchdog.check_link(self.link.health(), now)
-            if fault is None:
-                fault = self.watchdog.check_frames(self.frame_health(), now)
-        except Exception as exc:  # noqa: BLE001 - anything unexpected is a fault, never a pass
-            fault = Fault("link_error", f"{type(exc).__name__}: {exc}", now)
+        with self._check_lock:
+            now = time.monotonic()
+            try:
+                fault = self.watchdog.check_link(self.link.health(), now)
+                if fault is None:
+                    fault = self.watchdog.check_frames(self.frame_health(), now)
+            except Exception as exc:  # noqa: BLE001 - anything unexpected is a fault, never a pass
+                fault = Fault("link_error", f"{type(exc).__name__}: {exc}", now)
         if fault is not None:
             self.trip(fault)
         return self._fault

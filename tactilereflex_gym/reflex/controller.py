@@ -13,7 +13,7 @@ non-finite measured stroke never tightens the grip; the last command is held and
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from enum import Enum
 from typing import Any
 
@@ -68,7 +68,6 @@ class ReflexCommand:
     fault: str | None = None
     e_floor: float | None = None
     """Effort floor of this grasp (e_init, or the nominal effort given at grasp start)."""
-    extras: dict[str, Any] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
         """Flat JSON-able dict for logs (proxy values prefixed as in ``ProxyReading.to_dict``)."""

@@ -14,6 +14,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import numbers
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
@@ -24,6 +25,10 @@ ERR_UNKNOWN_PRESET = "unknown preset {name!r}: choose one of {choices}"
 ERR_UNKNOWN_FIELD = "unknown parameter(s) {names} in {source}; known parameters: {known}"
 ERR_NOT_FINITE = "parameter {name}={value!r} must be a finite number"
 ERR_INVALID = "invalid reflex parameters: {reason}"
+_INT_FIELDS = (
+    "n_min", "morph_kernel", "flow_roi_margin", "flow_max_pixels", "flow_tile", "flow_downscale",
+    "farneback_levels", "farneback_winsize", "farneback_iterations", "farneback_poly_n",
+)
 ERR_FILE_FORMAT = "cannot read reflex parameters from {path}: {reason}"
 
 
@@ -78,6 +83,9 @@ class ReflexParams:
     """Subtract the frame-wide median of I - I_ref before |.|, cancelling global brightness shifts."""
     max_support_fraction: float = 0.9
     """A support covering more of the frame than this marks the frame implausible (fails closed)."""
+    max_roughness_ratio: float = 4.0
+    """A frame whose pixel-to-pixel roughness exceeds this multiple of the reference's is garbage
+    (corrupted transfer, noise) and is marked implausible (fails closed)."""
 
     # --- thresholds (Sec. III-C) ---
     theta_s: float = 0.20
@@ -115,6 +123,10 @@ class ReflexParams:
     notes: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
+        for name in _INT_FIELDS:  # numpy integers (e.g. from a calibration) become plain ints
+            v = getattr(self, name)
+            if isinstance(v, numbers.Integral) and not isinstance(v, bool):
+                setattr(self, name, int(v))
         self.validate()
 
     # ------------------------------------------------------------------ validation
@@ -130,6 +142,13 @@ class ReflexParams:
         def bad(reason: str) -> None:
             raise ValueError(ERR_INVALID.format(reason=reason))
 
+        for name in _INT_FIELDS:
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int):
+                bad(f"{name}={v!r} must be an integer")
+        for name in ("parallel_sensors", "brightness_compensation"):
+            if not isinstance(getattr(self, name), bool):
+                bad(f"{name}={getattr(self, name)!r} must be true or false")
         if self.flow_backend not in FLOW_BACKENDS:
             bad(f"flow_backend={self.flow_backend!r}, expected one of {FLOW_BACKENDS}")
         if not 0.0 < self.alpha <= 1.0:
@@ -162,6 +181,8 @@ class ReflexParams:
             bad("farneback_levels and farneback_iterations must be >= 1")
         if self.farneback_winsize < 3 or self.farneback_poly_n not in (5, 7) or self.farneback_poly_sigma <= 0:
             bad("need farneback_winsize >= 3, farneback_poly_n in (5, 7), farneback_poly_sigma > 0")
+        if self.max_roughness_ratio <= 1.0:
+            bad(f"max_roughness_ratio={self.max_roughness_ratio} must be > 1")
         if not 0.0 < self.max_support_fraction <= 1.0:
             bad(f"max_support_fraction={self.max_support_fraction} must be in (0, 1]")
         if self.theta_s <= 0 or self.theta_q <= 0:

@@ -34,6 +34,13 @@ _GRID = 8
 _MIN_SPREAD = 2.0
 
 
+def _roughness(frame: np.ndarray) -> float:
+    """Mean |horizontal neighbour difference| on every 8th row: a gel image is smooth, garbage
+    (corrupted transfer, random noise) is not."""
+    rows = frame[::_GRID].astype(np.int16)
+    return float(np.abs(np.diff(rows, axis=1)).mean())
+
+
 @dataclass(frozen=True)
 class SensorReading:
     """Proxies of one sensor in one cycle (image quantities in full-resolution pixels)."""
@@ -107,6 +114,7 @@ class _Sensor:
         self.lut = (np.arange(256, dtype=np.float64) ** params.gamma).astype(np.float32)
         self.ref_f: np.ndarray | None = None
         self.ref_u8: np.ndarray | None = None
+        self.ref_rough = 1.0
         self.reset()
 
     def reset(self) -> None:
@@ -117,6 +125,7 @@ class _Sensor:
     def set_reference(self, frame: np.ndarray) -> None:
         self.ref_f = frame.astype(np.float32)
         self.ref_u8 = frame.copy()
+        self.ref_rough = max(_roughness(frame), 1.0)
 
     def refresh_reference(self, frame: np.ndarray) -> None:
         assert self.ref_f is not None
@@ -128,7 +137,7 @@ class _Sensor:
         assert self.ref_u8 is not None
         grid = frame[::_GRID, ::_GRID]
         lo, hi = np.percentile(grid, (2, 98))
-        plausible = bool(hi - lo >= _MIN_SPREAD)
+        plausible = bool(hi - lo >= _MIN_SPREAD) and _roughness(frame) <= self.p.max_roughness_ratio * self.ref_rough
         if not self.p.brightness_compensation:
             return cv2.absdiff(frame, self.ref_u8), 0.0, plausible
         # the median of the signed difference is the global shift as long as contact covers
@@ -182,7 +191,8 @@ class TactileProxies:
     def __init__(self, params: ReflexParams | None = None) -> None:
         self.params = params if params is not None else ReflexParams()
         self._sensors = (_Sensor(self.params), _Sensor(self.params))
-        self._pool = ThreadPoolExecutor(max_workers=2) if self.params.parallel_sensors else None
+        # one worker: the right sensor runs there while the calling thread does the left one
+        self._pool = ThreadPoolExecutor(max_workers=1) if self.params.parallel_sensors else None
         self._shape: tuple[int, int] | None = None
         self.last_masks: tuple[np.ndarray, np.ndarray] | None = None
         """Contact masks of the last update (uint8, 255 = support), for display and calibration."""

@@ -22,6 +22,7 @@ STREAM_SPEED = 0.25
 GRAVITY = 9.81
 _THETA = np.radians(np.arange(0.0, 180.1, 2.0))
 _FILL = np.linspace(0.0, 1.0, 51)
+_THETA_STEP = float(_THETA[1])
 
 ERR_VOLUME = "volume_ml={volume!r} must be a finite number in [0, {cap:.1f}] ml (the cup's capacity)"
 
@@ -34,6 +35,9 @@ def surface_tables(radius: float, height: float, n: int = 28) -> tuple[np.ndarra
     x, y, z = np.meshgrid(2 * g - 1, 2 * g - 1, g, indexing="ij")
     inside = x**2 + y**2 <= 1.0
     px, pz = x[inside] * radius, z[inside] * height
+    # Points of one grid layer tie in height; a fixed shuffle keeps partial layers unbiased.
+    perm = np.random.default_rng(0).permutation(px.size)
+    px, pz = px[perm], pz[perm]
     m = px.size
     com_u = np.zeros((_THETA.size, _FILL.size))
     com_z = np.zeros_like(com_u)
@@ -50,13 +54,6 @@ def surface_tables(radius: float, height: float, n: int = 28) -> tuple[np.ndarra
         h_lip = -math.sin(th) * radius + math.cos(th) * height
         cap[i] = np.count_nonzero(h <= h_lip) / m
     return com_u, com_z, cap
-
-
-def _interp_row(table: np.ndarray, theta: float) -> np.ndarray:
-    t = np.clip(theta, 0.0, math.pi) / _THETA[1]
-    i = min(int(t), _THETA.size - 2)
-    a = t - i
-    return (1 - a) * table[i] + a * table[i + 1]
 
 
 @dataclass
@@ -91,26 +88,39 @@ class LiquidModel:
     def mass(self) -> float:
         return self.volume * WATER_DENSITY
 
-    def tilt_and_dir(self, cup_mat: np.ndarray) -> tuple[float, np.ndarray]:
+    def tilt_and_dir(self, cup_mat: np.ndarray) -> tuple[float, tuple[float, float]]:
         """Tilt (rad) of the cup axis from world-up and the unit low-lip direction in the cup frame."""
-        w = cup_mat[2, :]  # world up in cup coordinates = third row of R
-        theta = math.acos(max(-1.0, min(1.0, float(w[2]))))
-        horiz = -w[:2]
-        n = math.hypot(horiz[0], horiz[1])
-        u = horiz / n if n > 1e-9 else np.array([1.0, 0.0])
+        wx, wy, wz = float(cup_mat[2, 0]), float(cup_mat[2, 1]), float(cup_mat[2, 2])  # world up, cup frame
+        theta = math.acos(max(-1.0, min(1.0, wz)))
+        n = math.hypot(wx, wy)
+        u = (-wx / n, -wy / n) if n > 1e-9 else (1.0, 0.0)
         return theta, u
+
+    def _bilinear(self, table: np.ndarray, theta: float, f: float) -> float:
+        ti = min(max(theta, 0.0), math.pi) / _THETA_STEP
+        i = min(int(ti), _THETA.size - 2)
+        a = ti - i
+        fj = min(max(f, 0.0), 1.0) * (_FILL.size - 1)
+        j = min(int(fj), _FILL.size - 2)
+        b = fj - j
+        return float(
+            (1 - a) * ((1 - b) * table[i, j] + b * table[i, j + 1]) + a * ((1 - b) * table[i + 1, j] + b * table[i + 1, j + 1])
+        )
 
     def com(self, cup_mat: np.ndarray) -> np.ndarray:
         """Centre of mass of the water in the cup frame (m)."""
         theta, u = self.tilt_and_dir(cup_mat)
         f = self.volume / self.cyl_volume
-        cu = float(np.interp(f, _FILL, _interp_row(self.com_u, theta)))
-        cz = float(np.interp(f, _FILL, _interp_row(self.com_z, theta)))
+        cu = self._bilinear(self.com_u, theta, f)
+        cz = self._bilinear(self.com_z, theta, f)
         return np.array([cu * u[0], cu * u[1], max(cz, 1e-5)])
 
     def capacity(self, cup_mat: np.ndarray) -> float:
         theta, _ = self.tilt_and_dir(cup_mat)
-        return float(_interp_row(self.cap[:, None], theta)[0]) * self.cyl_volume
+        ti = min(max(theta, 0.0), math.pi) / _THETA_STEP
+        i = min(int(ti), _THETA.size - 2)
+        a = ti - i
+        return float((1 - a) * self.cap[i] + a * self.cap[i + 1]) * self.cyl_volume
 
     def update(
         self,

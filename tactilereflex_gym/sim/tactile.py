@@ -196,6 +196,23 @@ class TactileSensorModel:
         self._gel_twist[side] += a * (tw - self._gel_twist[side])
         return self._gel_load[side], self._gel_twist[side]
 
+    def _tilt(self, depth: np.ndarray, ft: np.ndarray, fn: float) -> np.ndarray:
+        """Re-weight the depth linearly so its centroid moves by pressure_tilt_m * F_t / F_n."""
+        lever = self.params.pressure_tilt_m
+        total = float(depth.sum())
+        if lever <= 0 or fn <= 0 or total <= 0:
+            return depth
+        shift = lever * ft / fn * self.px_per_m                     # full-res px, (x, y)
+        cx = float((depth * self.gpx).sum() / total)
+        cy = float((depth * self.gpy).sum() / total)
+        dx, dy = self.gpx - cx, self.gpy - cy
+        cov = np.array([[(depth * dx * dx).sum(), (depth * dx * dy).sum()],
+                        [(depth * dx * dy).sum(), (depth * dy * dy).sum()]]) / total
+        k = np.linalg.solve(cov + 1e-6 * np.eye(2), shift)
+        # clipped: the centre of pressure cannot leave the contact (saturates for large loads)
+        factor = np.clip(1.0 + k[0] * dx + k[1] * dy, 0.0, 2.0)
+        return (depth * factor).astype(np.float32)
+
     def _render_pad(self, c: PadContact, side: int) -> np.ndarray:
         p, rng = self.params, self._rng
         finite = (math.isfinite(c.fn) and np.all(np.isfinite(c.ft)) and math.isfinite(c.tz)
@@ -205,6 +222,7 @@ class TactileSensorModel:
             c = PadContact(0.0, np.zeros(2), 0.0, np.full_like(c.gap, np.inf), np.full_like(c.surf, np.nan))
         depth = self._depth(c)
         ft, tz = self._play(c, side, bool(depth.max() > 0))
+        depth = self._tilt(depth, ft, c.fn)
         gain = 1.0 + p.gain_flicker_std * float(rng.standard_normal())
         jx, jy = (float(v) for v in p.jitter_std_m * self.px_per_m * rng.standard_normal(2))
         noise = self.noise[side].draw(rng)

@@ -20,6 +20,7 @@ ERR_CONFIG_TYPE = "TactileConfig.{name}={value!r} must be a finite number"
 RANDOMIZED_FIELDS = (
     "indent_gain_m",
     "shear_compliance_m_per_n",
+    "pressure_tilt_m",
     "twist_compliance_rad_per_nm",
     "depth_gain_grey_per_mm",
     "shading_gain_grey",
@@ -75,6 +76,10 @@ class TactileConfig:
     shear_relaxation_s: float = 0.15
     """Viscoelastic time constant of the gel's shear: the displacement follows the (play-filtered)
     load with this first-order lag in simulated time, s (0 = instantaneous)."""
+    pressure_tilt_m: float = 0.0015
+    """Lever of the tangential load on the gel's pressure distribution, m: a tangential load F_t
+    tilts the pressure so that its centre moves by pressure_tilt_m * F_t / F_n along F_t (the gel's
+    effective height; this is what moves the centre of pressure when the held weight changes)."""
     shear_spread_m: float = 0.003
     """Gaussian spread of the shear displacement field around the contact, m."""
 
@@ -146,7 +151,7 @@ class TactileConfig:
             if not getattr(self, name) > 0:
                 bad(f"{name}={getattr(self, name)} must be > 0")
         for name in ("shear_compliance_m_per_n", "twist_compliance_rad_per_nm", "speckle_contrast_grey",
-                     "shear_hysteresis_n", "twist_hysteresis_nm", "shear_relaxation_s",
+                     "shear_hysteresis_n", "twist_hysteresis_nm", "shear_relaxation_s", "pressure_tilt_m",
                      "depth_gain_grey_per_mm", "shading_gain_grey", "texture_contrast_grey",
                      "noise_std_grey", "gain_flicker_std", "jitter_std_m", "marker_spacing_m"):
             if getattr(self, name) < 0:

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Callable
 
 import mujoco
 import numpy as np
@@ -23,6 +22,7 @@ from tactilereflex_gym.sim import scene
 from tactilereflex_gym.sim.cup import CupSpec, cup_spec
 from tactilereflex_gym.sim.liquid import LiquidModel
 from tactilereflex_gym.sim.piper_arm import JOINT_NAMES
+from tactilereflex_gym.sim.protocol import Protocol
 
 SLIP_SPEED = 0.001
 """Relative tangential speed of the cup surface over a pad (m/s) above which it counts as slip."""
@@ -30,7 +30,7 @@ CONTACT_MIN_FORCE = 0.05
 """Normal force (N) above which a pad counts as touching the cup."""
 DROP_DISTANCE = 0.03
 """Grasp point farther than this from the grip centre (m), with no pad contact: dropped."""
-SUBSTEPS_PER_CHUNK = 6
+SUBSTEPS_PER_CHUNK = 8
 """Physics steps between updates of the water model, the arm target ramp and external forces."""
 SERVO_KI = 40.0
 """Integral gain (1/s) of the stroke servo: like the gripper firmware, it removes the steady
@@ -45,8 +45,9 @@ ERR_BAD_EFFORT = "effort={value!r} must be a finite number of Piper effort count
 ERR_BAD_STROKE = "stroke={value!r} must be a finite opening in [0, 0.07] m"
 ERR_BAD_ARM = "arm target {value!r} must be 6 finite joint angles (rad)"
 
-ExternalForce = Callable[[float], tuple[np.ndarray, np.ndarray] | None]
-"""t -> (force N world frame, application point in the cup frame m) or None."""
+ExternalForce = Protocol
+"""A disturbance timeline (``tactilereflex_gym.sim.protocol.Protocol``) or any object with the
+same ``active(t)`` / ``force_on(event, envelope, t, point_world)`` methods."""
 
 
 def _finite(x) -> bool:
@@ -217,7 +218,9 @@ class SimWorld:
             self.time += k * m.opt.timestep
             self._integrate_servo(k * m.opt.timestep)
             self._update_liquid(k * m.opt.timestep)
-            self._check_stability()
+            if not (math.isfinite(d.qvel.sum()) and math.isfinite(d.qpos.sum())):
+                break
+        self._check_stability()
         self.last = self._measure(dt=n * m.opt.timestep)
         return self.last
 
@@ -226,15 +229,19 @@ class SimWorld:
         d.xfrc_applied[self._cup_body] = 0.0
         if self.external_force is None:
             return
-        out = self.external_force(t)
-        if out is None:
+        active = self.external_force.active(t)
+        if not active:
             return
-        force, point_local = out
+        _, gp = self.cup_axis_and_grasp_point()
+        if np.linalg.norm(gp - d.site_xpos[self._grip_site]) > DROP_DISTANCE:
+            return  # the cup has left the gripper: the hand does not chase it
         R = d.xmat[self._cup_body].reshape(3, 3)
-        point = d.xpos[self._cup_body] + R @ np.asarray(point_local)
         com = d.xipos[self._cup_body]
-        d.xfrc_applied[self._cup_body, :3] = force
-        d.xfrc_applied[self._cup_body, 3:] = np.cross(point - com, force)
+        for ev, s in active:
+            point = d.xpos[self._cup_body] + R @ np.asarray(ev.point)
+            force = self.external_force.force_on(ev, s, t, point)
+            d.xfrc_applied[self._cup_body, :3] += force
+            d.xfrc_applied[self._cup_body, 3:] += np.cross(point - com, force)
 
     def _move_support(self) -> None:
         if self.support_removed_at is None:
@@ -244,6 +251,8 @@ class SimWorld:
 
     def _update_liquid(self, dt: float) -> None:
         m, d = self.model, self.data
+        if self.liquid.volume <= 0.0 and dt > 0:
+            return  # nothing left to move or pour
         R = d.xmat[self._cup_body].reshape(3, 3)
         if dt > 0:
             self.liquid.update(
@@ -258,9 +267,10 @@ class SimWorld:
         m.body_ipos[self._liquid_body] = self.liquid.com(R)
 
     def _check_stability(self) -> None:
+        # MuJoCo resets the state itself after a bad qpos/qvel/qacc and counts a warning: the
+        # counters, not only the (already reset) state, say the episode went unstable.
         d = self.data
-        bad = [w for w in (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQPOS,
-                           mujoco.mjtWarning.mjWARN_BADQVEL) if d.warning[w].number > 0]
+        bad = [w for w in _BAD_WARNINGS if d.warning[w].number > 0]
         if bad or not (_finite(d.qpos) and _finite(d.qvel)):
             self.unstable = True
             self.unstable_reason = "MuJoCo warning " + ",".join(str(w) for w in bad) if bad else "NaN state"
@@ -296,25 +306,26 @@ class SimWorld:
         fn = np.zeros(2)
         ft = np.zeros((2, 3))
         cop = np.zeros((2, 3))
-        f6 = np.zeros(6)
-        for k in range(d.ncon):
-            c = d.contact[k]
-            for i, g in enumerate(self._pad_geoms):
-                other = c.geom2 if c.geom1 == g else c.geom1 if c.geom2 == g else -1
-                if other < 0 or other not in self._object_geoms:
-                    continue
-                mujoco.mj_contactForce(m, d, k, f6)
-                frame = c.frame.reshape(3, 3)  # rows: normal, tangent1, tangent2 (world)
-                fworld = frame.T @ f6[:3]
-                fn[i] += f6[0]
-                ft[i] += fworld - frame[0] * f6[0]
-                cop[i] += f6[0] * c.pos
         out_cop = np.zeros((2, 2))
+        if d.ncon == 0:
+            return fn, np.zeros(2), out_cop
+        g1 = d.contact.geom1
+        g2 = d.contact.geom2
+        f6 = np.zeros(6)
+        for i, g in enumerate(self._pad_geoms):
+            for k in np.flatnonzero((g1 == g) | (g2 == g)):
+                other = int(g2[k]) if g1[k] == g else int(g1[k])
+                if other not in self._object_geoms:
+                    continue
+                mujoco.mj_contactForce(m, d, int(k), f6)
+                frame = d.contact.frame[k].reshape(3, 3)  # rows: normal, tangent1, tangent2 (world)
+                fn[i] += f6[0]
+                ft[i] += f6[1] * frame[1] + f6[2] * frame[2]
+                cop[i] += f6[0] * d.contact.pos[k]
         for i, s in enumerate(self._tactile_sites):
             if fn[i] > 1e-6:
-                p = cop[i] / fn[i]
                 R = d.site_xmat[s].reshape(3, 3)
-                out_cop[i] = (R.T @ (p - d.site_xpos[s]))[:2]
+                out_cop[i] = (R.T @ (cop[i] / fn[i] - d.site_xpos[s]))[:2]
         return fn, np.linalg.norm(ft, axis=1), out_cop
 
     def permanent_set_mm(self) -> float:
@@ -418,6 +429,7 @@ class SimWorld:
         self.last = self._measure(dt=1.0)
 
 
+_BAD_WARNINGS = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL)
 _STATE_SPEC = int(mujoco.mjtState.mjSTATE_INTEGRATION) | int(mujoco.mjtState.mjSTATE_WARMSTART) | int(
     mujoco.mjtState.mjSTATE_PLASTIC
 )
