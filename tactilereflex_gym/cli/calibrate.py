@@ -25,9 +25,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     )
     p.add_argument("--cup", choices=CUPS, default="soft")
     p.add_argument("--out", required=True, help="folder for params.json and the report")
-    p.add_argument("--episodes", type=int, default=3, help="protocol trials (simulation)")
-    p.add_argument("--static-hold-s", type=float, default=40.0,
-                   help="static hold per trial in seconds (3 x 40 s ~ the paper's 2 min)")
+    p.add_argument("--episodes", type=int, default=6, help="protocol trials (simulation; the paper ran 19 trials)")
+    p.add_argument("--static-hold-s", type=float, default=20.0,
+                   help="static hold per trial in seconds (6 x 20 s = the paper's 2 min)")
     p.add_argument("--seed", type=int, default=0, help="seed of the first trial (trial i uses seed + i)")
     p.add_argument("--resolution", type=_resolution, default=(640, 480), help="tactile image WxH (simulation)")
     p.add_argument("--flow-backend", default=None, choices=("farneback_roi", "farneback_full", "dis"),

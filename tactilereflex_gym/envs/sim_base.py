@@ -15,6 +15,7 @@ Privileged ground truth goes to ``info`` only.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import warnings
 from typing import Any
@@ -91,6 +92,8 @@ class TactileReflexSimEnv(gym.Env):
         self.randomize = randomize
         self.episode_s = float(episode_s) if episode_s is not None else self.default_episode_s
         self.world = SimWorld(cup_spec(cup), volume_ml, grasp_offset, target_pos=target_pos)
+        if tactile is not None:
+            tactile = dataclasses.replace(tactile)  # never share the (default) config instance
         self.tactile_config = tactile
         self.sensor = TactileSensorModel(self.world.model, tactile) if tactile is not None else None
         full = (tactile.height, tactile.width) if tactile is not None else (0, 0)

@@ -355,9 +355,9 @@ def drive_sim_protocol(
 def run_sim_calibration(
     cup: str,
     out_dir: str | Path,
-    episodes: int = 3,
+    episodes: int = 6,
     seed: int = 0,
-    static_hold_s: float = 40.0,
+    static_hold_s: float = 20.0,
     tactile=None,
     base: ReflexParams | None = None,
     progress: bool = True,
@@ -366,7 +366,7 @@ def run_sim_calibration(
 ) -> tuple[CalibrationResult, dict[str, Path]]:
     """The whole Phase 1 in simulation for one cup: protocol episodes, calibration, reports.
 
-    ``static_hold_s`` per episode (3 x 40 s ~ the paper's 2 min of static hold in total).
+    ``static_hold_s`` per episode (6 x 20 s = the paper's 2 min of static hold in total).
     """
     if cup not in CUPS:
         raise ValueError(ERR_UNKNOWN_CUP.format(cup=cup, choices=CUPS))
