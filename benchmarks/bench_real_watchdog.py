@@ -38,6 +38,8 @@ def one(kind: str, fault: dict) -> float:
             env.step(act)
             if node.snapshot().stalled:
                 break
+        if env.supervisor.fault is not None:  # an overloaded machine tripped a limit before the injection
+            return float("nan")
         t0 = time.monotonic()
         if kind == "node":
             node.inject(**fault)
@@ -71,9 +73,10 @@ def main() -> None:
     print(f"watchdog detection latency (ms) over {args.repeats} runs, simulated Piper on virtual CAN")
     worst = 0.0
     for name, (kind, fault) in FAULTS.items():
-        lat = [one(kind, fault) for _ in range(args.repeats)]
-        worst = max(worst, max(lat))
-        print(f"  {name:26s} median {np.median(lat):6.1f}  max {max(lat):6.1f}")
+        lat = np.array([one(kind, fault) for _ in range(args.repeats)])
+        worst = max(worst, float(np.nanmax(lat)))
+        print(f"  {name:26s} median {np.nanmedian(lat):6.1f}  max {np.nanmax(lat):6.1f}"
+              + (f"  ({int(np.isnan(lat).sum())} runs tripped before the injection)" if np.isnan(lat).any() else ""))
     print(f"  worst {worst:.1f} ms (target 150 ms)")
     lat = [frozen_can() for _ in range(args.repeats)]
     print(f"  {'can values frozen':26s} median {np.median(lat):6.1f}  max {max(lat):6.1f}  "

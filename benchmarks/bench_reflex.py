@@ -38,7 +38,6 @@ CONFIGS = {
     "farneback_roi (default)": dict(flow_backend="farneback_roi"),
     "farneback_roi budget 16k": dict(flow_backend="farneback_roi", flow_max_pixels=16384),
     "farneback_roi budget 64k": dict(flow_backend="farneback_roi", flow_max_pixels=65536),
-    "farneback_roi tile 24": dict(flow_backend="farneback_roi", flow_tile=24),
     "farneback_roi crop, no budget": dict(flow_backend="farneback_roi", flow_max_pixels=10**7),
     "farneback_roi downscale 2": dict(flow_backend="farneback_roi", flow_downscale=2, flow_max_pixels=10**7),
     "dis ultrafast": dict(flow_backend="dis", dis_preset="ultrafast"),
@@ -118,18 +117,19 @@ def main() -> None:
     print(f"reflex core benchmark: {SHAPE[1]}x{SHAPE[0]} frames, OpenCV {cv2.__version__}, "
           f"{os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f} (shared machine)")
     acc = accuracy(CONFIGS, sigmas, args.seed)
-    head = (f"{'backend':36s} " + " ".join(f"{s + ' Hz':>9s}" for s in SIZES)
-            + f" {'CPU ms (large)':>14s} {'err vs full':>11s} {'err vs truth':>12s}")
+    head = (f"{'backend':36s} " + " ".join(f"{s + ' Hz (CPU ms)':>20s}" for s in SIZES)
+            + f" {'err vs full':>11s} {'err vs truth':>12s}")
     print(head)
     print("-" * len(head))
     for name, cfg in CONFIGS.items():
         res = [rate(cfg, size, cycles if "full" not in name else max(3, cycles // 5), args.seed) for size in SIZES]
         a = acc[name]
-        print(f"{name:36s} " + " ".join(f"{h:9.1f}" for h, _ in res) + f" {res[-1][1]:14.1f}"
-              f" {100 * a['vs_full']:10.1f}% {100 * a['vs_truth']:11.1f}%")
+        print(f"{name:36s} " + " ".join(f"{h:11.1f} ({c:5.1f})  " for h, c in res)
+              + f" {100 * a['vs_full']:10.1f}% {100 * a['vs_truth']:11.1f}%")
     print("Hz: dual-sensor cycle (two 640x480 frames -> proxies -> controller), median wall clock; CPU ms: median "
           "process CPU time per cycle, both threads. Errors: worst relative S_y error over shifts "
           f"{SHIFTS} px/frame, contact sizes {tuple(SIZES)}, texture sigmas {sigmas}.")
+    print(f"load average at the end: {os.getloadavg()[0]:.2f}")
 
 
 if __name__ == "__main__":

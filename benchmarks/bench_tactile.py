@@ -36,28 +36,27 @@ def bench_render(size: tuple[int, int], frames: int, contact: bool) -> float:
 
 
 def bench_env(size: tuple[int, int], steps: int) -> float | None:
-    """Env steps per second of the calibration-protocol env with both images, or None if absent."""
+    """Env steps/s of CalibrationProtocol-v0 with both images, gripper squeezing the cup."""
     try:
         import gymnasium
 
         from tactilereflex_gym.envs.registration import register_envs
+        from tactilereflex_gym.experiments.phase1_calibration import ScriptedGrasp
+
         register_envs()
-        env = gymnasium.make("TactileReflex/CalibrationProtocol-v0",
+        env = gymnasium.make("TactileReflex/CalibrationProtocol-v0", static_hold_s=60.0,
                              tactile=TactileConfig(width=size[0], height=size[1]))
     except Exception as exc:  # noqa: BLE001 - the env is another engineer's; report and go on
         print(f"  env benchmark skipped: {exc}")
         return None
     env.reset(seed=0)
-    action = env.action_space.sample() * 0 + env.unwrapped.hold_action() \
-        if hasattr(env.unwrapped, "hold_action") else None
+    grasp = ScriptedGrasp(effort=2500.0)
+    for _ in range(30):  # close and settle before timing
+        env.step(grasp(env, None))
     t0 = time.perf_counter()
-    n = 0
     for _ in range(steps):
-        _, _, term, trunc, _ = env.step(action if action is not None else env.action_space.sample())
-        n += 1
-        if term or trunc:
-            env.reset()
-    rate = n / (time.perf_counter() - t0)
+        env.step(grasp(env, None))
+    rate = steps / (time.perf_counter() - t0)
     env.close()
     return rate
 

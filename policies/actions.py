@@ -6,8 +6,11 @@ and is shared by training (:class:`NormalizedActionWrapper`) and deployment (SB3
 * ``"absolute"``: affine map of [-1, 1] onto the env's action bounds (what gymnasium's
   ``RescaleAction(env, -1, 1)`` does), per step, no memory.
 * ``"residual"``: residual learning around a demonstration :class:`JointTrajectory` q(t): the arm
-  target is ``q_demo(t) + arm_residual * u[:6]`` (rad), the stroke ``stroke_demo(t) +
-  stroke_residual * u[6]`` (m), and the effort is the policy's own choice, ``(u[7] + 1) / 2 * e_max``.
+  target is ``q_demo(t) + arm_residual * u[:6]`` (rad) and the stroke ``stroke_demo(t) +
+  stroke_residual * u[6]`` (m; default 0: the demo's stroke already sits at the cup, and a wider
+  stroke than the hold position reads as an open intent to the reflex wrapper). The demo's gripper
+  intent decides open (effort 0) or closed; while closed the effort magnitude is the policy's own
+  choice, ``(u[7] + 1) / 2 * e_max`` but at least ``min_effort`` (0 would be the open intent).
   The learner thus decides how hard to squeeze, the part the reflex rewrites when it is on.
 """
 
@@ -40,8 +43,8 @@ class ActionMapping:
         mode: str = "absolute",
         demo: JointTrajectory | None = None,
         control_hz: float = 12.0,
-        arm_residual: float = 0.15,
-        stroke_residual: float = 0.005,
+        arm_residual: float = 0.05,
+        stroke_residual: float = 0.0,
         min_effort: float = 50.0,
     ) -> None:
         if mode not in ACTION_MODES:
@@ -103,8 +106,8 @@ class ActionMapping:
             mode=d["mode"],
             demo=demo,
             control_hz=d.get("control_hz", 12.0),
-            arm_residual=d.get("arm_residual", 0.15),
-            stroke_residual=d.get("stroke_residual", 0.005),
+            arm_residual=d.get("arm_residual", 0.05),
+            stroke_residual=d.get("stroke_residual", 0.0),
             min_effort=d.get("min_effort", 50.0),
         )
 

@@ -98,10 +98,11 @@ def test_commands_refused_when_latched(node_link):
     link.connect()
     link.enable()
     link.send_gripper(0.0, 2000)
-    assert wait_until(lambda: node.snapshot().stalled, 2.0)
+    squeezed = 0.04 - 2000 * node.gripper_compliance
+    assert wait_until(lambda: abs(link.feedback().stroke - squeezed) < 1e-4, 2.0)  # stalled, feedback caught up
     n = node.snapshot().n_gripper_cmds
     stroke, effort = link.safe_hold("test")
-    assert effort <= 2000 and stroke == pytest.approx(0.04, abs=1e-3)
+    assert effort == 2000 and stroke == pytest.approx(squeezed, abs=1e-4)  # held where it is, effort kept
     with pytest.raises(RuntimeError, match="latched in safe hold"):
         link.send_gripper(0.0, 5000)
     with pytest.raises(RuntimeError, match="latched in safe hold"):

@@ -99,6 +99,9 @@ def test_params_are_valid_and_round_trip(result, tmp_path):
     text = paths["text"].read_text()
     assert "theta_s" in text and "TPR 100.0%" in text
     assert paths["png"].stat().st_size > 10_000
+    table = [ln for ln in paths["markdown"].read_text().splitlines() if ln.startswith("| ")]
+    assert len(table) == 8  # header + 7 thresholds; the rules' |I - I_ref| must not split cells
+    assert all(ln.replace("\\|", "").count("|") == 7 for ln in table)
     json.loads(paths["params"].read_text())
 
 

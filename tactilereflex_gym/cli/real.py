@@ -45,7 +45,7 @@ def run(args: argparse.Namespace) -> int:
         report = run_dry_run(duration_s=args.duration, params=args.params, reflex=not args.no_reflex,
                              seed=args.seed, tactile_size=size, lift_s=args.lift_s, e_nominal=args.effort,
                              env_kwargs={"strict": args.strict})
-        return 0 if report.held or args.no_reflex else 1
+        return 0 if report.fault is None and (report.held or args.no_reflex) else 1
     if not args.yes:
         print(ERR_NEED_CONFIRM)
         return 2
@@ -56,7 +56,10 @@ def run(args: argparse.Namespace) -> int:
     with PiperEnv(can_channel=args.can, can_bustype="socketcan", cameras=(args.left_camera, args.right_camera),
                   tactile_size=size, max_episode_s=args.duration, strict=args.strict) as env:
         wrapped = TactileReflexWrapper(env, params=args.params, enabled=not args.no_reflex)
-        report = run_grasp_session(wrapped, lift_s=args.lift_s, e_nominal=args.effort, seed=args.seed)
+        try:
+            report = run_grasp_session(wrapped, lift_s=args.lift_s, e_nominal=args.effort, seed=args.seed)
+        finally:
+            wrapped.close()
     for line in report.lines():
         print(line)
     return 0 if report.fault is None else 1

@@ -32,6 +32,7 @@ from tactilereflex_gym.reflex.calibration import (
     ERR_COP_OVERLAP,
     CalibrationRecording,
     CalibrationResult,
+    Derivation,
     NoiseFloor,
     calibrate_thresholds,
     estimate_noise_floor,
@@ -221,7 +222,7 @@ class ScriptedGrasp:
     is needed for any of this (they are being calibrated).
     """
 
-    def __init__(self, effort: float = 1200.0, close_step: float = 0.0005, squeeze_m: float = 0.003,
+    def __init__(self, effort: float = 1200.0, close_step: float = 0.0002, squeeze_m: float = 0.003,
                  settle_cycles: int = 2, approach_step: float = 0.004, approach_margin_m: float = 0.002) -> None:
         self.effort = float(effort)
         self.close_step = float(close_step)
@@ -452,6 +453,43 @@ def _label_runs(rec: CalibrationRecording, label: str) -> list[tuple[int, int]]:
     return runs
 
 
+def _static_drop_noise(rec: CalibrationRecording, window: int, plateau_frames: int = 3) -> np.ndarray:
+    """The release-drop statistic on static-hold frames (same window lengths): its noise."""
+    cop = rec.cop_y_mean
+    static = (rec.event == "static") & np.isfinite(cop)
+    out = []
+    for i in range(plateau_frames, len(rec) - window):
+        if static[i - plateau_frames:i + window].all() and rec.episode[i - plateau_frames] == rec.episode[i + window]:
+            out.append(float(cop[i:i + window].min() - cop[i - plateau_frames:i].mean()))
+    return np.asarray(out)
+
+
+def theta_c_from_release_drops(rec: CalibrationRecording, placement: float = 0.1) -> Derivation | None:
+    """theta_c between the weakest press-release CoP drop and P0.1 of the same statistic on static
+    frames, at ``placement`` of the gap from the drops (the core's rule on dC_y, applied to the drop
+    from the press plateau). For protocols whose presses are too short for the slow CoP reference
+    (alpha_bg) to follow them; None when the drops do not clear the noise."""
+    drops = release_drops(rec)
+    runs = [b - a for a, b in _label_runs(rec, "release")]
+    if not drops.size or not runs:
+        return None
+    noise = _static_drop_noise(rec, int(np.median(runs)))
+    if noise.size < 100:
+        return None
+    floor = min(float(np.percentile(noise, 0.1)), 0.0)
+    weakest = float(drops.max())
+    if not weakest < floor:
+        return None
+    value = weakest + placement * (floor - weakest)
+    return Derivation(
+        "theta_c", value,
+        f"fallback: weakest press-release CoP drop <= theta_c <= P0.1(same statistic on static frames), at "
+        f"{placement:g} of the gap from the drops",
+        0.1, int(noise.size), int(drops.size),
+        details={"noise_p0_1": floor, "weakest_dip": weakest, "strongest_dip": float(drops.min())},
+    )
+
+
 def liftoff_peaks(rec: CalibrationRecording) -> np.ndarray:
     """Peak in-contact S_y of each liftoff run, whatever its slip label (paper tab:cross_material)."""
     sy = np.where(rec.in_contact, rec.sy_raw, np.nan)
@@ -591,6 +629,17 @@ def calibrate_and_write(
             recording, event=np.where(recording.event == "release", "release_unusable", recording.event))
         result = calibrate_thresholds(relabelled, base=base, **calibrate_kwargs)
         result.params.notes["theta_c_fallback"] = str(exc)
+        placement = calibrate_kwargs.get("release_placement", 0.1)
+        derivation = theta_c_from_release_drops(recording, placement)
+        if derivation is not None:
+            result.params = result.params.replace(theta_c=derivation.value)
+            result.derivations["theta_c"] = derivation
+            result.params.notes["calibration"]["theta_c"] = {"value": derivation.value, "rule": derivation.rule,
+                                                            "derived": True}
+            fallbacks.append(f"theta_c from the press-plateau drop rule instead: {derivation.value:.3f} px "
+                             f"({derivation.n_events} releases)")
+        else:
+            fallbacks.append("the press-plateau drop rule could not place theta_c either")
     if cup is not None:
         result.params.notes["cup"] = cup
     paths = result.write(out)

@@ -40,6 +40,10 @@ CONFIGS = ("A", "B", "C", "D")
 DEFAULT_MAX_STEPS = 2000
 """Safety cap only: the env ends the episode at the end of its own perturbation timeline."""
 
+VIDEO_STRIDE = 2
+"""Every 2nd control step goes into the video (6 fps at 12 Hz): the software-GL scene render and
+the GIF encoding would otherwise cost about as much as the simulation itself."""
+
 ERR_CONFIG = "unknown ablation config(s) {bad}: choose from {choices}"
 
 
@@ -105,7 +109,7 @@ def run_ablation_trial(spec: TrialSpec) -> TrialResult:
     video = None
     if spec.video_path:
         hz = float(getattr(env.unwrapped, "control_hz", 1.0 / getattr(env.unwrapped, "control_dt", 1.0 / 12.0)))
-        video = VideoRecorder(spec.video_path, fps=hz, stride=int(spec.options.get("video_stride", 1)),
+        video = VideoRecorder(spec.video_path, fps=hz, stride=int(spec.options.get("video_stride", VIDEO_STRIDE)),
                               fmt=spec.options.get("video_format", "auto"))
     t0 = time.perf_counter()
     try:

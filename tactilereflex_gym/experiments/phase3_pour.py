@@ -52,6 +52,10 @@ HOLD_S = 2.0
 SETTLE_S = 1.0
 """Simulated time kept after the trajectory ends so that water still in flight is counted."""
 
+VIDEO_STRIDE = 2
+"""Every 2nd control step goes into the video (6 fps at 12 Hz): the software-GL scene render and
+the GIF encoding would otherwise cost about as much as the simulation itself."""
+
 ERR_CONDITION = "unknown pour condition(s) {bad}: choose from {choices}"
 ERR_VOLUME = "volumes must be positive numbers of ml, got {volumes!r}"
 ERR_NO_TRAJECTORY = "{env} has no demo_trajectory(): the pour needs the shipped demonstration"
@@ -181,7 +185,7 @@ def run_pour_trial(spec: TrialSpec) -> TrialResult:
     max_steps = int(spec.options.get("max_steps", n_steps + int(SETTLE_S * hz)))
     video = None
     if spec.video_path:
-        video = VideoRecorder(spec.video_path, fps=hz, stride=int(spec.options.get("video_stride", 1)),
+        video = VideoRecorder(spec.video_path, fps=hz, stride=int(spec.options.get("video_stride", VIDEO_STRIDE)),
                               fmt=spec.options.get("video_format", "auto"))
     t0 = time.perf_counter()
     try:

@@ -170,8 +170,11 @@ def run_episode(
             obs, _reward, terminated, truncated, info = env.step(action)
             row = rec.record(info, action)
             if video is not None:
-                left, right = env.unwrapped.tactile_frames()
-                video.add(camera.frame(), left, right, caption(row) if caption else "")
+                if video.due():
+                    left, right = env.unwrapped.tactile_frames()
+                    video.add(camera.frame(), left, right, caption(row) if caption else "")
+                else:
+                    video.skip()
             if truncated:
                 break
             if terminated:

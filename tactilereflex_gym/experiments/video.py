@@ -75,8 +75,6 @@ def compose_frame(
 
 def write_video(frames: list[np.ndarray], path: str | Path, fps: float = 12.0, fmt: str = "auto") -> Path:
     """Write RGB ``frames``; the suffix of ``path`` is replaced by the chosen format's."""
-    import imageio.v3 as iio
-
     if fmt not in VIDEO_FORMATS:
         raise ValueError(ERR_FORMAT.format(fmt=fmt))
     path = Path(path)
@@ -88,12 +86,25 @@ def write_video(frames: list[np.ndarray], path: str | Path, fps: float = 12.0, f
         raise RuntimeError(ERR_NO_FFMPEG)
     path = path.with_suffix("." + fmt)
     path.parent.mkdir(parents=True, exist_ok=True)
-    stack = np.stack(frames)
     if fmt == "gif":
-        iio.imwrite(path, stack, extension=".gif", duration=1000.0 / fps, loop=0)
+        _write_gif(frames, path, fps)
     else:
-        iio.imwrite(path, stack, extension=".mp4", fps=fps, codec="libx264")
+        import imageio.v3 as iio
+
+        iio.imwrite(path, np.stack(frames), extension=".mp4", fps=fps, codec="libx264")
     return path
+
+
+def _write_gif(frames: list[np.ndarray], path: Path, fps: float) -> None:
+    # Pillow's default adaptive palette costs ~40 ms a frame here; a fast-octree palette without
+    # dithering is ~10x cheaper and keeps the tactile texture readable
+    from PIL import Image
+
+    images = [
+        Image.fromarray(f).quantize(colors=128, method=Image.Quantize.FASTOCTREE, dither=Image.Dither.NONE)
+        for f in frames
+    ]
+    images[0].save(path, save_all=True, append_images=images[1:], duration=int(round(1000.0 / fps)), loop=0)
 
 
 class VideoRecorder:
@@ -111,8 +122,16 @@ class VideoRecorder:
         self._n = 0
         self._warned = False
 
+    def due(self) -> bool:
+        """Whether the next :meth:`add` keeps its frame (render the scene only then)."""
+        return self._n % self.stride == 0
+
+    def skip(self) -> None:
+        """Advance the stride counter without a frame (the step was not :meth:`due`)."""
+        self._n += 1
+
     def add(self, scene: np.ndarray | None, left: np.ndarray, right: np.ndarray, caption: str = "") -> None:
-        if self._n % self.stride == 0:
+        if self.due():
             if scene is None and not self._warned:
                 warnings.warn(WARN_NO_SCENE, RuntimeWarning, stacklevel=2)
                 self._warned = True

@@ -134,7 +134,7 @@ def run_dry_run(
     node.start()
     scene = SyntheticGraspScene(node, shape=tactile_size, seed=seed, mass_kg=mass_kg)
     cams = (RenderedSource("left", scene.render_left, fps=30.0), RenderedSource("right", scene.render_right, fps=30.0))
-    env = None
+    env = wrapped = None
     try:
         env = PiperEnv(can_channel=channel, can_bustype="virtual", cameras=cams, tactile_size=tactile_size,
                        max_episode_s=duration_s, **(env_kwargs or {}))
@@ -145,7 +145,9 @@ def run_dry_run(
         st = scene.state()
         report.slide_mm, report.dropped = st["slide_mm"], st["dropped"]
     finally:
-        if env is not None:
+        if wrapped is not None:
+            wrapped.close()  # the reflex's worker threads, then the env's safe close
+        elif env is not None:
             env.close()
         node.stop()
     for line in report.lines():

@@ -74,6 +74,8 @@ class ProtocolConfig:
     effort: float | None = None
     """Holding effort (counts); default the base parameters' e_init."""
     close_timeout_s: float = 20.0
+    settle_s: float = 0.5
+    """Time after the stall before the static hold starts (recorded as 'settle')."""
     readout_every_s: float = 0.5
 
 
@@ -155,6 +157,8 @@ def record_protocol(env, base: ReflexParams, prompter: Prompter, cfg: ProtocolCo
                                                        stroke=env.stroke_range[1] * 1000))
         grip["stroke"] = float(env.gripper_state()[0])
         say(f"holding at {grip['stroke'] * 1000:.1f} mm, effort {effort:.0f}")
+        # the gel keeps indenting for a moment after the stall: not part of the static statistics
+        sess.run(cfg.settle_s, "settle", "settle")
 
         # 3. static hold
         say(f"Step 3/5: static hold for {cfg.static_s:.0f} s: do not touch the robot or the object.")

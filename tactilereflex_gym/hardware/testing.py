@@ -11,8 +11,6 @@ from contextlib import contextmanager
 
 _counter = itertools.count()
 CHANNEL_PREFIX = "trtest"
-IGNORED_THREAD_PREFIXES = ("ThreadPoolExecutor",)
-"""Worker pools of the reflex core (idle, owned by TactileProxies) are not hardware threads."""
 
 
 def unique_channel(tag: str = "") -> str:
@@ -21,7 +19,7 @@ def unique_channel(tag: str = "") -> str:
 
 
 def live_threads() -> set[threading.Thread]:
-    return {t for t in threading.enumerate() if t.is_alive() and not t.name.startswith(IGNORED_THREAD_PREFIXES)}
+    return {t for t in threading.enumerate() if t.is_alive()}
 
 
 def leaked_threads(before: set[threading.Thread], timeout: float = 2.0) -> list[str]:

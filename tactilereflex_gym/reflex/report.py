@@ -52,7 +52,7 @@ def format_text(result: CalibrationResult) -> str:
 def format_markdown(result: CalibrationResult) -> str:
     lines = [f"# TactileReflex calibration\n\n{result.params.source}\n",
              "| threshold | value | rule | percentile | samples | events |", "|---|---|---|---|---|---|"]
-    lines += ["| " + " | ".join(r) + " |" for r in rows(result)]
+    lines += ["| " + " | ".join(c.replace("|", "\\|") for c in r) + " |" for r in rows(result)]
     lines += ["", "## Slip detection (theta_s)", "",
               "- " + _validation_line("held-out (rule fitted on the other split)", result.heldout),
               "- " + _validation_line("in-sample (final theta_s)", result.insample), "",
