@@ -214,4 +214,4 @@ def test_theta_c_fallback_is_flagged_not_silent(recorded, tmp_path):
     assert result.params.theta_c == params.theta_c
     assert not result.derivations["theta_c"].derived
     assert "theta_c_fallback" in ReflexParams.load(paths["params"]).notes
-    assert "theta_c not derived" in paths["comparison"].read_text()
+    assert "theta_c rule could not be applied" in paths["comparison"].read_text()

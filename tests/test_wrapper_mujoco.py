@@ -1,10 +1,14 @@
 """The wrapper on the MuJoCo GraspPerturb-v0 scene (soft cup) with the calibrated thresholds.
 
 Issue 5: config D holds the cup (no drop) without irreversible deformation on the default seeds,
-and config A saturates effort at e_max. Skipped until the env and the shipped calibration exist.
+and config A saturates effort at e_max. Skipped until the env and the shipped calibration exist;
+``TACTILEREFLEX_SOFT_PARAMS=DIR/params.json`` runs them on another calibration output.
 """
 
 from __future__ import annotations
+
+import os
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -24,7 +28,9 @@ MAX_STEPS = 600
 def params() -> ReflexParams:
     from tactilereflex_gym.experiments.common import shipped_params_path
 
-    path = shipped_params_path("soft")
+    # a fresh `tactilereflex calibrate --cup soft --out DIR` can stand in for the shipped file
+    override = os.environ.get("TACTILEREFLEX_SOFT_PARAMS")
+    path = Path(override) if override else shipped_params_path("soft")
     if not path.is_file():
         pytest.skip(f"no shipped calibration {path} yet (thresholds must come from the calibration)")
     return ReflexParams.load(path)

@@ -624,7 +624,7 @@ def calibrate_and_write(
             raise
         # theta_c alone cannot be placed: calibrate the rest and keep the base theta_c, saying so
         warnings.warn(WARN_THETA_C_FALLBACK.format(reason=exc), stacklevel=2)
-        fallbacks.append(f"theta_c not derived, base value kept: {exc}")
+        fallbacks.append(f"the core's theta_c rule could not be applied: {exc}")
         relabelled = dataclasses.replace(
             recording, event=np.where(recording.event == "release", "release_unusable", recording.event))
         result = calibrate_thresholds(relabelled, base=base, **calibrate_kwargs)
@@ -639,7 +639,8 @@ def calibrate_and_write(
             fallbacks.append(f"theta_c from the press-plateau drop rule instead: {derivation.value:.3f} px "
                              f"({derivation.n_events} releases)")
         else:
-            fallbacks.append("the press-plateau drop rule could not place theta_c either")
+            fallbacks.append(f"the press-plateau drop rule could not place theta_c either: theta_c not derived, "
+                             f"base value {result.params.theta_c:g} px kept")
     if cup is not None:
         result.params.notes["cup"] = cup
     paths = result.write(out)
