@@ -2,7 +2,8 @@
 
 1. Phase-1 style calibration on one synthetic protocol run (noise floor -> tau, n_min; static
    hold, slips, press-releases, closing -> theta_q, f_lim, theta_s, theta_c, f_stop).
-2. The calibrated controller (channel set D, or --channels) on a second run with another seed:
+2. The calibrated controller (channel set D, or --channels) on a second recording with the same
+   synthetic sensors (new pixel noise):
    closing, static hold, liftoff and pushes (slip), press-releases (force, load decrease).
 
 Usage: ``.venv/bin/python examples/synthetic_reflex.py [--size 320x240] [--channels D] [--out DIR]``
@@ -60,7 +61,8 @@ def calibrate(shape, seed: int, static_frames: int, out: str | None) -> ReflexPa
 
 def run(params: ReflexParams, shape, seed: int, channels: str) -> None:
     proxies, ctl = TactileProxies(params), ReflexController(params, channels)
-    frames = list(synthetic_protocol(shape, seed=seed, static_frames=60))
+    # the same (synthetic) sensors as the calibration, a new recording: other pixel noise
+    frames = list(synthetic_protocol(shape, seed=seed, static_frames=60, noise_seed=seed + 1000))
     proxies.set_reference(frames[0].left, frames[0].right)
     fired: Counter[str] = Counter()
     by_event: dict[str, Counter[str]] = {}
@@ -69,7 +71,7 @@ def run(params: ReflexParams, shape, seed: int, channels: str) -> None:
     measured = open_stroke
     effort_lo = effort_hi = None
     t_total = 0.0
-    print(f"\nreflex run, channel set {channels} {CHANNEL_SETS[channels]}, {len(frames)} cycles (seed {seed}):")
+    print(f"\nreflex run, channel set {channels} {CHANNEL_SETS[channels]}, {len(frames)} cycles (new noise):")
     last_state = None
     for k, f in enumerate(frames):
         t0 = time.perf_counter()
@@ -108,7 +110,7 @@ def main() -> None:
     args = ap.parse_args()
     w, h = (int(v) for v in args.size.lower().split("x"))
     params = calibrate((h, w), args.seed, args.static_frames, args.out)
-    run(params, (h, w), args.seed + 1, args.channels)
+    run(params, (h, w), args.seed, args.channels)
 
 
 if __name__ == "__main__":

@@ -30,6 +30,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--lr", type=float, default=1e-3)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--eval-episodes", type=int, default=10)
+    p.add_argument("--only-successful", action="store_true", help="clone only the episodes that poured")
     p.add_argument("--reflex", choices=("on", "off"), default="on", help="reflex during evaluation")
     p.add_argument("--out", default="runs/bc")
     args = p.parse_args(argv)
@@ -41,11 +42,19 @@ def main(argv: list[str] | None = None) -> int:
     recorded = dataset_summary(dataset)
     cfg = LearningEnvConfig.from_dict(recorded["env_config"])
     t0 = time.perf_counter()
-    net, losses = train_bc(dataset, epochs=args.epochs, batch_size=args.batch_size, lr=args.lr, seed=args.seed)
+    net, losses = train_bc(
+        dataset, args.epochs, args.batch_size, args.lr, seed=args.seed, only_successful=args.only_successful
+    )
     train_s = time.perf_counter() - t0
     out = save_bc_bundle(args.out, net, cfg, dataset.action_space, extra={"dataset_id": args.dataset_id})
-    report = {"dataset_id": args.dataset_id, "steps": dataset.total_steps, "losses": losses, "train_s": train_s,
-              "demonstrator_success_rate": recorded.get("success_rate")}
+    report = {
+        "dataset_id": args.dataset_id,
+        "steps": dataset.total_steps,
+        "only_successful": args.only_successful,
+        "losses": losses,
+        "train_s": train_s,
+        "demonstrator_success_rate": recorded.get("success_rate"),
+    }
     if args.eval_episodes > 0:
         eval_cfg = LearningEnvConfig.from_dict(dict(cfg.to_dict(), reflex=args.reflex == "on"))
         res = evaluate_policy(BCPolicy(out), eval_cfg, n_episodes=args.eval_episodes, seed=args.seed + 50_000)

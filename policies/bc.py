@@ -23,7 +23,10 @@ from .observations import PolicyObservation
 BC_MODEL_FILE = "bc_model.pt"
 BC_SPEC_FILE = "bc_spec.json"
 
-ERR_EMPTY_DATASET = "the dataset has no steps to learn from: record demonstrations first"
+ERR_EMPTY_DATASET = (
+    "the dataset has no steps to learn from (with only_successful: no successful episode); record "
+    "(more) demonstrations first"
+)
 ERR_BC_BUNDLE = "{path} is not a BC bundle: it lacks {missing}; train one with examples/train_bc.py"
 ERR_BC_ARGS = "epochs and batch_size must be positive integers; got epochs={epochs!r}, batch_size={batch!r}"
 
@@ -64,10 +67,18 @@ def _vector(obs: dict[str, np.ndarray]) -> np.ndarray:
     return np.concatenate([np.asarray(obs[k], np.float32) for k in VECTOR_KEYS if k in obs], axis=-1)
 
 
-def dataset_arrays(dataset: Any) -> tuple[np.ndarray, np.ndarray | None, np.ndarray]:
-    """(vector features, tactile or None, env actions) of every step of a Minari dataset."""
+def dataset_arrays(
+    dataset: Any, only_successful: bool = False
+) -> tuple[np.ndarray, np.ndarray | None, np.ndarray]:
+    """(vector features, tactile or None, env actions) of the steps of a Minari dataset.
+
+    ``only_successful`` keeps the episodes whose last step reports ``is_success`` (imitate the pours
+    that worked, not the demonstrations the reflex could not save).
+    """
     vecs, tacs, acts = [], [], []
     for ep in dataset.iterate_episodes():
+        if only_successful and not bool(np.asarray(ep.infos["is_success"])[-1]):
+            continue
         n = len(ep.actions)
         obs = {k: np.asarray(v)[:n] for k, v in ep.observations.items()}  # obs has n+1 entries
         vecs.append(_vector(obs))
@@ -90,13 +101,14 @@ def train_bc(
     batch_size: int = 64,
     lr: float = 1e-3,
     seed: int = 0,
+    only_successful: bool = False,
 ) -> tuple[BCNet, list[float]]:
     """Fit a :class:`BCNet` to the dataset; returns the net and the mean loss of each epoch."""
     if not (isinstance(epochs, int) and epochs > 0 and isinstance(batch_size, int) and batch_size > 0):
         raise ValueError(ERR_BC_ARGS.format(epochs=epochs, batch=batch_size))
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
-    vec, tac, act = dataset_arrays(dataset)
+    vec, tac, act = dataset_arrays(dataset, only_successful)
     space = dataset.action_space
     target = normalise_actions(act, space.low, space.high)
     net = BCNet(vec.shape[1], tuple(tac.shape[1:]) if tac is not None else None)

@@ -91,11 +91,8 @@ def wrap_reflex(env: gym.Env, cfg: LearningEnvConfig) -> gym.Env:
         return env
     try:
         from wrappers import TactileReflexWrapper
-    except ImportError:
-        try:  # the package __init__ may not re-export it yet; the module is the same class
-            from wrappers.reflex_wrapper import TactileReflexWrapper
-        except ImportError as exc:
-            raise ImportError(ERR_WRAPPER_MISSING.format(exc=exc)) from exc
+    except ImportError as exc:
+        raise ImportError(ERR_WRAPPER_MISSING.format(exc=exc)) from exc
     return TactileReflexWrapper(
         env, params=cfg.params, channels=cfg.channels, enabled=cfg.reflex, control_hz=cfg.control_hz
     )

@@ -215,3 +215,36 @@ def test_theta_c_fallback_is_flagged_not_silent(recorded, tmp_path):
     assert not result.derivations["theta_c"].derived
     assert "theta_c_fallback" in ReflexParams.load(paths["params"]).notes
     assert "theta_c rule could not be applied" in paths["comparison"].read_text()
+
+
+def test_scripted_grasp_approaches_fast_closes_slowly_then_holds():
+    class World:
+        class spec:  # noqa: N801 - mimics SimWorld.spec
+            radius = 0.028
+
+    class FakeEnv:
+        world = World()
+        stroke = 0.07
+
+        @property
+        def unwrapped(self):
+            return self
+
+        def gripper_state(self):
+            return self.stroke, 0.0
+
+        def home_arm_action(self):
+            return np.zeros(6, np.float32)
+
+    env, grasp = FakeEnv(), ph1.ScriptedGrasp(effort=2500.0)
+    a = grasp(env, None)
+    assert a.shape == (8,) and a[7] == 2500.0
+    assert a[6] == pytest.approx(0.07 - grasp.approach_step)        # far from the cup: fast
+    env.stroke = 0.057
+    assert grasp(env, None)[6] == pytest.approx(0.057 - grasp.close_step)  # near: slow steps
+    dual = types.SimpleNamespace(dual_contact=True)
+    grasp(env, dual)
+    held = grasp(env, dual)[6]
+    assert held == pytest.approx(0.057 - grasp.squeeze_m) and grasp.hold_age == 0
+    env.stroke = 0.050
+    assert grasp(env, dual)[6] == held                                 # the hold command stays put

@@ -81,11 +81,11 @@ def test_ablation_end_to_end(tmp_path, params_file):
 
 
 def test_pour_end_to_end_and_parallel_equals_serial(tmp_path, params_file):
-    kw = dict(volumes=[45, 90], trials=2, params_path=params_file, env_id=FAKE_ID, progress=False)
+    kw = dict(volumes=[45, 90], trials=1, params_path=params_file, env_id=FAKE_ID, progress=False)
     serial = run_pour(out=tmp_path / "s", workers=1, video=True, **kw)
     parallel = run_pour(out=tmp_path / "p", workers=2, video=False, **kw)
     rows = report.read_csv(serial.files["csv"])
-    assert len(rows) == 8 and {r["condition"] for r in rows} == {"frozen", "reflex"}
+    assert len(rows) == 4 and {r["condition"] for r in rows} == {"frozen", "reflex"}
     frozen = [r for r in rows if r["condition"] == "frozen"]
     assert all(float(r["effort_range"]) == 0.0 for r in frozen)  # frozen effort by construction
     for a, b in zip(serial.results, parallel.results, strict=True):

@@ -60,3 +60,12 @@ def test_pour_table_layout_and_tests():
 def test_table_names_missing_column():
     with pytest.raises(KeyError, match="lacks the column 'fn_peak'"):
         report.ablation_table([{"condition": "A", "n_slip": 1}])
+
+
+def test_params_summary_flags_thresholds_kept_at_base_value():
+    from tactilereflex_gym.reflex.params import ReflexParams
+
+    p = ReflexParams(source="calib", notes={"calibration": {"theta_c": {"derived": False}, "f_lim": {"derived": True}}})
+    text = report.params_summary(p)
+    assert "theta_c = -10.00 (not derived: base value)" in text
+    assert "f_lim = 45" in text and "f_lim = 45 (not" not in text

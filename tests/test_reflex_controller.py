@@ -222,10 +222,49 @@ _sensor_st = st.builds(
 def test_property_clamps_hold_for_any_sequence(steps, channels):
     c = ReflexController(P, channels)
     for rd, pos, grasp in steps:
+        before = (c.state, c.effort, c.position)
         cmd = c.step(rd, pos, grasp=grasp)
+        if before[0] is ReflexState.HOLDING and cmd.state is ReflexState.HOLDING:
+            if "slip" in cmd.fired and "protect" in cmd.fired:
+                assert cmd.effort < before[1] or cmd.effort == P.e_init  # R1 + R2 never raises effort
+            if rd is None or not rd.valid:
+                assert (cmd.effort, cmd.position) == before[1:]  # fails closed: nothing moves
+            if "slip" not in cmd.fired:
+                assert cmd.effort <= before[1] and cmd.position >= before[2]  # only R2 tightens
         if cmd.state is ReflexState.HOLDING:
             assert P.e_init <= cmd.effort <= P.e_max
             assert P.p_min - 1e-12 <= cmd.position <= cmd.p_hold + 1e-12
             assert cmd.slip_tightening <= P.dp_max + 1e-12
         if cmd.state is ReflexState.CLOSING:
             assert cmd.effort == P.e_init and P.p_min <= cmd.position <= P.p_open
+
+
+def test_calibrated_controller_on_a_synthetic_protocol():
+    """Thresholds from one synthetic run, controller on another: each channel acts where it should."""
+    import warnings
+
+    from tactilereflex_gym.reflex import CalibrationRecording, TactileProxies, calibrate_thresholds
+    from tactilereflex_gym.reflex.synthetic import synthetic_protocol
+
+    shape = (120, 160)
+    cal_frames = list(synthetic_protocol(shape, seed=21, static_frames=600))
+    p0 = ReflexParams(tau=7.0, n_min=25, parallel_sensors=False)
+    px = TactileProxies(p0)
+    px.set_reference(cal_frames[0].left, cal_frames[0].right)
+    rs = [px.update(f.left, f.right, refresh_reference=not f.grasp) for f in cal_frames]
+    rec = CalibrationRecording.from_readings(rs, [f.event for f in cal_frames], [f.slip_true for f in cal_frames], p0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        params = calibrate_thresholds(rec).params
+    frames = list(synthetic_protocol(shape, seed=21, static_frames=100, noise_seed=22))  # same sensors
+    px, ctl = TactileProxies(params), ReflexController(params)
+    px.set_reference(frames[0].left, frames[0].right)
+    fired = {"slip": set(), "release": set(), "protect": set()}
+    for f in frames:
+        cmd = ctl.step(px.update(f.left, f.right, refresh_reference=ctl.state is ReflexState.IDLE), 0.04,
+                       grasp=f.grasp)
+        for ch in cmd.fired:
+            fired[ch].add(f.event)
+    assert {"liftoff", "push"} <= fired["slip"] and "static" not in fired["slip"]
+    assert "press" in fired["protect"] and "static" not in fired["protect"]
+    assert fired["release"] and "static" not in fired["release"]

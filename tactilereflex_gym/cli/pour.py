@@ -51,7 +51,7 @@ def run(args: argparse.Namespace) -> int:
     except (FileNotFoundError, ValueError) as exc:
         print(f"tactilereflex pour: error: {exc}", file=sys.stderr)
         return 2
-    print(res.table)
+    print(res.files["table"].read_text())
     print(f"wall time: {res.wall_s:.1f} s ({args.workers} worker(s))")
     for name, path in res.files.items():
         print(f"{name:>22}: {path}")

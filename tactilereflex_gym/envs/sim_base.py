@@ -87,7 +87,8 @@ class TactileReflexSimEnv(gym.Env):
         if render_mode not in (None, "rgb_array", "human"):
             raise ValueError(ERR_RENDER_MODE.format(mode=render_mode))
         self.arm_mode = arm_mode
-        self.control_dt = 1.0 / float(control_hz)
+        self.control_hz = float(control_hz)
+        self.control_dt = 1.0 / self.control_hz
         self.render_mode = render_mode
         self.randomize = randomize
         self.episode_s = float(episode_s) if episode_s is not None else self.default_episode_s

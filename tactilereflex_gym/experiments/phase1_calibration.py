@@ -316,9 +316,9 @@ def drive_sim_protocol(
             for left, right in pairs:
                 recorder.add_noise_frame(left, right)
             recorder.start()
+            stats.noise_frames += len(pairs)
         else:
             recorder.new_episode(*first)
-        stats.noise_frames += len(pairs)
         total = _episode_steps(env, hz)
         bar = tqdm(total=total, desc=f"calibration episode {ep + 1} (seed {seed})", unit="step",
                    disable=not progress, leave=False)

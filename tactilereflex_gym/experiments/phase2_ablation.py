@@ -21,6 +21,7 @@ from tactilereflex_gym.experiments import common, plots, report
 from tactilereflex_gym.experiments.common import TrialResult, TrialSpec
 from tactilereflex_gym.experiments.trial import (
     count_or_sum,
+    env_control_hz,
     env_timeline,
     ever,
     holding_mask,
@@ -108,8 +109,7 @@ def run_ablation_trial(spec: TrialSpec) -> TrialResult:
     env = wrap_env(make_env(env_id, cup=spec.cup, **env_kwargs), spec.condition, params)
     video = None
     if spec.video_path:
-        hz = float(getattr(env.unwrapped, "control_hz", 1.0 / getattr(env.unwrapped, "control_dt", 1.0 / 12.0)))
-        video = VideoRecorder(spec.video_path, fps=hz, stride=int(spec.options.get("video_stride", VIDEO_STRIDE)),
+        video = VideoRecorder(spec.video_path, fps=env_control_hz(env), stride=int(spec.options.get("video_stride", VIDEO_STRIDE)),
                               fmt=spec.options.get("video_format", "auto"))
     t0 = time.perf_counter()
     try:
@@ -189,7 +189,9 @@ def run_ablation(
     files = {
         "csv": report.write_csv(rows, outp / "trials.csv"),
         "table": report.write_markdown(
-            _table_header(cup, trials, ppath, wall, workers) + table, outp / "table.md", title="Phase 2 ablation"
+            _table_header(cup, trials, ppath, wall, workers) + report.params_summary(params) + "\n\n" + table,
+            outp / "table.md",
+            title="Phase 2 ablation",
         ),
         "figure": plots.ablation_figure(
             {r.spec.condition: r.series for r in results if r.spec.trial == 0},

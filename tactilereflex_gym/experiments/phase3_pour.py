@@ -28,6 +28,7 @@ from tactilereflex_gym.experiments.common import TrialResult, TrialSpec
 from tactilereflex_gym.experiments.episode import STATE_CODES, gated_slip
 from tactilereflex_gym.experiments.trial import (
     count_or_sum,
+    env_control_hz,
     env_timeline,
     ever,
     first_time,
@@ -180,7 +181,7 @@ def run_pour_trial(spec: TrialSpec) -> TrialResult:
     raw = env.unwrapped
     if not callable(getattr(raw, "demo_trajectory", None)):
         raise ValueError(ERR_NO_TRAJECTORY.format(env=type(raw).__name__))
-    hz = float(getattr(raw, "control_hz", 1.0 / getattr(raw, "control_dt", 1.0 / 12.0)))
+    hz = env_control_hz(env)
     policy, n_steps = demo_policy(raw.demo_trajectory(), hz)
     max_steps = int(spec.options.get("max_steps", n_steps + int(SETTLE_S * hz)))
     video = None
@@ -277,7 +278,7 @@ def run_pour(
         by_vol.setdefault(float(r.spec.volume_ml), {}).setdefault(r.spec.condition, []).append(r.series)
     header = (
         f"Cup: {cup}; N = {trials} per condition and volume; thresholds from `{ppath}`; "
-        f"wall time {wall:.0f} s with {workers} worker(s).\n\n"
+        f"wall time {wall:.0f} s with {workers} worker(s).\n\n" + report.params_summary(params) + "\n\n"
     )
     files = {
         "csv": report.write_csv(rows, outp / "trials.csv"),

@@ -162,6 +162,20 @@ def _fisher_line(what: str, reflex: Sequence[dict[str, Any]], frozen: Sequence[d
     )
 
 
+def params_summary(params: Any) -> str:
+    """One line naming the thresholds the trials ran with, flagging any the calibration kept at
+    its base value instead of deriving (``notes["calibration"][name]["derived"]``)."""
+    calib = params.notes.get("calibration", {}) if isinstance(getattr(params, "notes", None), dict) else {}
+    parts = []
+    for name, fmt in (("theta_s", ".3f"), ("theta_q", ".3f"), ("theta_c", ".2f"), ("f_lim", ".3g"),
+                      ("f_stop", ".3g"), ("tau", "g"), ("n_min", "d")):
+        value = getattr(params, name)
+        derived = calib.get(name, {}).get("derived") if isinstance(calib.get(name), dict) else None
+        flag = " (not derived: base value)" if derived is False else ""
+        parts.append(f"{name} = {value:{fmt}}{flag}")
+    return f"Thresholds ({params.source}, flow backend {params.flow_backend}): " + ", ".join(parts) + "."
+
+
 def write_markdown(text: str, path: str | Path, title: str | None = None) -> Path:
     path = Path(path)
     body = (f"# {title}\n\n" if title else "") + text

@@ -187,6 +187,16 @@ def run_episode(
     return rec.arrays(), dict(info)
 
 
+def env_control_hz(env, default: float = 12.0) -> float:
+    """The env's control rate: ``control_hz`` or ``1 / control_dt`` of the unwrapped env."""
+    raw = env.unwrapped
+    if getattr(raw, "control_hz", None):
+        return float(raw.control_hz)
+    if getattr(raw, "control_dt", None):
+        return 1.0 / float(raw.control_dt)
+    return default
+
+
 def env_timeline(env) -> list[tuple[float, float, str]]:
     """``env.unwrapped.timeline()`` as plain tuples (empty when the env has none)."""
     fn = getattr(env.unwrapped, "timeline", None)

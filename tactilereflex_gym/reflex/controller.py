@@ -13,6 +13,7 @@ non-finite measured stroke never tightens the grip; the last command is held and
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass
 from enum import Enum
 from typing import Any
@@ -168,7 +169,8 @@ class ReflexController:
             return self._cmd(reading=reading, fault=fault)
         if self.state is ReflexState.IDLE:
             if nominal_effort is not None:
-                if not (isinstance(nominal_effort, (int, float)) and math.isfinite(nominal_effort)
+                if not (isinstance(nominal_effort, numbers.Real) and not isinstance(nominal_effort, bool)
+                        and math.isfinite(nominal_effort)
                         and 0 <= nominal_effort <= p.e_max):
                     raise ValueError(ERR_NOMINAL_EFFORT.format(value=nominal_effort, e_max=p.e_max))
             if not math.isfinite(measured_position):

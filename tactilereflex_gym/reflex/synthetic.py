@@ -56,6 +56,11 @@ class SyntheticSensor:
         pad = 64
         self._pad = pad
         self._texture = smooth_texture((shape[0] + 2 * pad, shape[1] + 2 * pad), self.rng, texture_sigma)
+        self.noise_rng = self.rng
+
+    def reseed_noise(self, seed: int) -> None:
+        """Draw the pixel noise from its own generator: the same sensor, another recording."""
+        self.noise_rng = np.random.default_rng(seed)
 
     def texture(self, offset_y: float, contrast: float) -> np.ndarray:
         """Object texture moved down by ``offset_y`` px: dst(x, y) = src(x + pad, y + pad - offset)."""
@@ -77,7 +82,7 @@ class SyntheticSensor:
             img = img + inside * (patch.depth * profile + tex * profile)
         img = img * gain + offset
         if self.noise_std > 0:
-            img = img + self.rng.normal(0.0, self.noise_std, img.shape)
+            img = img + self.noise_rng.normal(0.0, self.noise_std, img.shape)
         return np.clip(np.rint(img), 0, 255).astype(np.uint8)
 
 
@@ -102,22 +107,35 @@ def synthetic_protocol(
     release_shifts: tuple[float, ...] = (-18.0, -25.0, -15.0),
     asymmetry: float = 3.0,
     press_frames: int = 40,
+    noise_seed: int | None = None,
+    grip_jitter: float = 0.05,
 ):
     """Yield :class:`ProtocolFrame` for: no contact, closing, static hold, liftoff and pushes
     (texture slipping at ``slip_speeds`` px/frame), press-releases (the press moves the CoP down
     by ``-release_shifts`` px for ``press_frames`` frames, the release moves it back up). Quiet
-    frames between events are labelled "none". The right contact is ``asymmetry``
+    frames between events are labelled "none". ``seed`` fixes the sensors (gel, texture);
+    ``noise_seed`` (when given) draws another recording's pixel noise from the same sensors.
+    ``grip_jitter`` is the relative standard deviation of a slow (AR(1), 0.9 per frame) wander of
+    the pressing depth, as a real grip force wanders during a static hold. The right contact is ``asymmetry``
     times smaller in area than the left, as on the paper's soft cup."""
     rng = np.random.default_rng(seed)
     h, w = shape
     sl = SyntheticSensor(shape, seed=int(rng.integers(1 << 31)), noise_std=noise_std)
     sr = SyntheticSensor(shape, seed=int(rng.integers(1 << 31)), noise_std=noise_std)
+    if noise_seed is not None:
+        sl.reseed_noise(noise_seed)
+        sr.reseed_noise(noise_seed + 1)
     base_l = ContactPatch(w * 0.5, h * 0.5, w * 0.16, h * 0.16)
     k = 1.0 / np.sqrt(asymmetry)
     base_r = ContactPatch(w * 0.5, h * 0.5, w * 0.16 * k, h * 0.16 * k)
     offset = 0.0
+    jitter_rng = np.random.default_rng(seed + 7 if noise_seed is None else noise_seed + 7)
+    wander = [0.0]
 
     def frame(depth_scale: float, dy_cop: float, event: str, slip: bool, grasp: bool = True):
+        wander[0] = 0.9 * wander[0] + np.sqrt(1 - 0.81) * jitter_rng.standard_normal()
+        if depth_scale > 0:
+            depth_scale *= 1.0 + grip_jitter * wander[0]
         pl = ContactPatch(base_l.cx, base_l.cy + dy_cop, base_l.ax, base_l.ay, base_l.depth * depth_scale)
         pr = ContactPatch(base_r.cx, base_r.cy + dy_cop, base_r.ax, base_r.ay, base_r.depth * depth_scale)
         if depth_scale <= 0:
