@@ -19,24 +19,29 @@ from tactilereflex_gym.sim.tactile import TactileConfig, TactileSensorModel
 from tactilereflex_gym.sim.tactile_testscene import build_test_scene, squeeze
 
 
-def bench_render(size: tuple[int, int], frames: int, contact: bool) -> float:
-    """Median milliseconds per render() call (both sensors)."""
+def bench_render(size: tuple[int, int], frames: int, contact: bool) -> tuple[float, float]:
+    """Median wall-clock and CPU milliseconds per render() call (both sensors).
+
+    CPU time (``time.process_time``) is what one core spends; on a shared machine the wall clock
+    also counts the time the process waits for a core."""
     model, data = build_test_scene()
     if contact:
         squeeze(model, data, 2.0, 0.5)
     sensor = TactileSensorModel(model, TactileConfig(width=size[0], height=size[1]))
     sensor.reset(np.random.default_rng(0))
-    times = []
+    wall, cpu = [], []
     for _ in range(frames):
         mujoco.mj_step(model, data)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         sensor.render(data)
-        times.append(time.perf_counter() - t0)
-    return 1e3 * float(np.median(times))
+        wall.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
+    return 1e3 * float(np.median(wall)), 1e3 * float(np.mean(cpu))
 
 
-def bench_env(size: tuple[int, int], steps: int) -> float | None:
-    """Env steps/s of CalibrationProtocol-v0 with both images, gripper squeezing the cup."""
+def bench_env(size: tuple[int, int], steps: int) -> tuple[float, float] | None:
+    """Env steps/s (wall clock, CPU time) of CalibrationProtocol-v0 with both images, gripper
+    squeezing the cup."""
     try:
         import gymnasium
 
@@ -53,10 +58,10 @@ def bench_env(size: tuple[int, int], steps: int) -> float | None:
     grasp = ScriptedGrasp(effort=2500.0)
     for _ in range(30):  # close and settle before timing
         env.step(grasp(env, None))
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     for _ in range(steps):
         env.step(grasp(env, None))
-    rate = steps / (time.perf_counter() - t0)
+    rate = steps / (time.perf_counter() - t0), steps / (time.process_time() - c0)
     env.close()
     return rate
 
@@ -68,17 +73,19 @@ def main() -> None:
     ap.add_argument("--threads", type=int, default=1, help="OpenCV threads (1 = one core)")
     args = ap.parse_args()
     cv2.setNumThreads(args.threads)
-    print(f"tactile render, both sensors, OpenCV threads={args.threads} (median of {args.frames} frames)")
+    print(f"tactile render, both sensors, OpenCV threads={args.threads} ({args.frames} frames; "
+          f"wall = median, CPU = mean process time)")
     for size, target in (((640, 480), 10.0), ((160, 120), 2.0)):
         for contact in (True, False):
-            ms = bench_render(size, args.frames, contact)
+            ms, cpu = bench_render(size, args.frames, contact)
             label = "contact   " if contact else "no contact"
-            print(f"  {size[0]}x{size[1]} {label}: {ms:6.2f} ms  (target <= {target} ms)")
+            print(f"  {size[0]}x{size[1]} {label}: {ms:6.2f} ms wall, {cpu:6.2f} ms CPU  (target <= {target} ms)")
     if args.env:
         for size, target in (((640, 480), 100), ((160, 120), 400)):
             rate = bench_env(size, 200)
             if rate is not None:
-                print(f"  env step {size[0]}x{size[1]}: {rate:6.1f} steps/s  (target >= {target})")
+                print(f"  env step {size[0]}x{size[1]}: {rate[0]:6.1f} steps/s wall, {rate[1]:6.1f} steps/s CPU"
+                      f"  (target >= {target})")
 
 
 if __name__ == "__main__":

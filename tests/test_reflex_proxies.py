@@ -82,7 +82,7 @@ def test_global_brightness_change_is_cancelled():
 
 def test_brightness_change_without_compensation_floods_the_mask():
     ref = _background(3)
-    px = _proxies(brightness_compensation=False)
+    px = _proxies(brightness_compensation=False, max_support_fraction=0.9)
     px.set_reference(ref, ref)
     r = px.update(ref + 12, ref)
     assert r.left.support == H * W and not r.left.valid  # implausible frame, flagged
@@ -245,3 +245,38 @@ def test_noise_frame_is_flagged_and_never_tightens():
     assert not reading.valid
     cmd = ctl.step(reading, 0.03)
     assert cmd.effort == e and cmd.position == pos and cmd.fault is not None
+
+
+def test_large_contact_does_not_pull_the_brightness_offset():
+    """A contact over most of the gel must not be taken for a global brightness change (that
+    would shrink dI and F_n and so weaken force protection)."""
+    ref = _background(12)
+    px = _proxies()
+    px.set_reference(ref, ref)
+    grown = []
+    for rows in (30, 50, 70, 85, 95, 100):  # the contact grows over frames to 100 of 120 rows
+        img = ref.copy()
+        img[:rows, :] += 30
+        grown.append(px.update(img, ref).left)
+    assert grown[-1].brightness_offset == 0.0
+    assert grown[-1].support == 100 * W
+    plain = _proxies(brightness_compensation=False)
+    plain.set_reference(ref, ref)
+    assert grown[-1].fn_raw == pytest.approx(plain.update(img, ref).left.fn_raw)
+
+
+@pytest.mark.parametrize("backend", ["farneback_roi", "dis"])
+def test_proxies_pickle_and_copy(backend):
+    import copy
+    import pickle
+
+    s = SyntheticSensor((120, 160), seed=13)
+    px = TactileProxies(ReflexParams(n_min=25, flow_backend=backend))
+    px.set_reference(s.render(None), s.render(None))
+    patch = ContactPatch(80, 60, 40, 30)
+    px.update(s.render(patch, 0.0), s.render(patch, 0.0))
+    frames = (s.render(patch, 0.8), s.render(patch, 0.8))
+    clones = [pickle.loads(pickle.dumps(px)), copy.deepcopy(px)]
+    expected = px.update(*frames).to_dict()
+    for c in clones:
+        assert c.update(*frames).to_dict() == expected

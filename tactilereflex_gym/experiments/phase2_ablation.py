@@ -21,6 +21,7 @@ from tactilereflex_gym.experiments import common, plots, report
 from tactilereflex_gym.experiments.common import TrialResult, TrialSpec
 from tactilereflex_gym.experiments.trial import (
     count_or_sum,
+    deform_threshold_mm,
     env_control_hz,
     env_timeline,
     ever,
@@ -123,9 +124,11 @@ def run_ablation_trial(spec: TrialSpec) -> TrialResult:
             f"set={r['permanent_set_mm']:.2f}mm",
         )
         timeline = env_timeline(env)
+        threshold = deform_threshold_mm(env)
     finally:
         env.close()
     metrics = ablation_metrics(series, last)
+    metrics["deform_threshold_mm"] = threshold
     if video is not None:
         path = video.close()
         metrics["video"] = str(path) if path else ""
@@ -198,6 +201,8 @@ def run_ablation(
             params,
             outp / "ablation_timeseries.png",
             timeline=next((r.timeline for r in results if r.spec.trial == 0), []),
+            deform_threshold_mm=next((r.metrics.get("deform_threshold_mm") for r in results if r.spec.trial == 0),
+                                     None),
             title=f"Ablation time series ({cup} cup, trial 0, seed {seeds[0]})",
         ),
         "series": report.save_series(results, outp / "series.npz"),

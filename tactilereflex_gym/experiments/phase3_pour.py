@@ -28,6 +28,7 @@ from tactilereflex_gym.experiments.common import TrialResult, TrialSpec
 from tactilereflex_gym.experiments.episode import STATE_CODES, gated_slip
 from tactilereflex_gym.experiments.trial import (
     count_or_sum,
+    deform_threshold_mm,
     env_control_hz,
     env_timeline,
     ever,
@@ -200,9 +201,11 @@ def run_pour_trial(spec: TrialSpec) -> TrialResult:
             f"drift={r['drift_angle_deg']:.1f}deg  poured={r['water_poured_ml']:.0f}ml",
         )
         timeline = env_timeline(env)
+        threshold = deform_threshold_mm(env)
     finally:
         env.close()
     metrics = pour_metrics(series, last, params, hold_s=hold_s)
+    metrics["deform_threshold_mm"] = threshold
     if video is not None:
         path = video.close()
         metrics["video"] = str(path) if path else ""

@@ -69,6 +69,7 @@ def ablation_figure(
     path: str | Path,
     title: str = "",
     timeline: Sequence[tuple[float, float, str]] = (),
+    deform_threshold_mm: float | None = None,
 ) -> Path:
     """One column per config, one representative trial each; the env's perturbation timeline
     (same seed in every column) shaded behind every panel."""
@@ -96,6 +97,8 @@ def ablation_figure(
         ax.axhline(params.theta_s, color="k", ls="--", lw=0.8, label="θ_s")
         ax = axes[3, j]
         ax.plot(t, s["permanent_set_mm"], color=colour)
+        if deform_threshold_mm is not None and np.isfinite(deform_threshold_mm):
+            ax.axhline(deform_threshold_mm, color="k", ls="--", lw=0.8, label="deformed at")
         ax.set_xlabel("time (s)")
         for ax in axes[:, j]:
             _shade(ax, timeline)
@@ -104,6 +107,8 @@ def ablation_figure(
     axes[0, 0].legend(loc="lower right", fontsize=7)
     axes[1, 0].legend(loc="upper right", fontsize=7)
     axes[2, 0].legend(loc="upper right", fontsize=7)
+    if deform_threshold_mm is not None and np.isfinite(deform_threshold_mm):
+        axes[3, 0].legend(loc="upper left", fontsize=7)
     if title:
         fig.suptitle(title)
     fig.tight_layout()

@@ -74,6 +74,11 @@ def _num(rows: Sequence[dict[str, Any]], column: str) -> list[float]:
     return vals
 
 
+def _opt(rows: Sequence[dict[str, Any]], column: str) -> list[float]:
+    """Like :func:`_num` for a column that older CSVs may lack (shown as "—")."""
+    return _num(rows, column) if all(column in r for r in rows) else []
+
+
 def _check(flag: bool) -> str:
     return "✓" if flag else "✗"
 
@@ -82,8 +87,9 @@ def ablation_table(rows: Sequence[dict[str, Any]]) -> str:
     """Markdown table in the layout of the paper's ``tab:ablation`` plus drop/deformation counts,
     Wilson intervals and Fisher's exact test of D against pooled A/B/C."""
     lines = [
-        "| Config | Slip | Rel. | Prot. | N_slip | F_n^peak | Δe | Drops | Deformed | Success [95 % Wilson] |",
-        "|---|:-:|:-:|:-:|---:|---:|---:|---:|---:|---:|",
+        "| Config | Slip | Rel. | Prot. | N_slip | F_n^peak | Δe | Success [95 % Wilson] | Drops | Deformed "
+        "| N_rel | N_prot | perm. set (mm) |",
+        "|---|:-:|:-:|:-:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     by_cfg: dict[str, list[dict[str, Any]]] = {}
     for r in rows:
@@ -95,10 +101,11 @@ def ablation_table(rows: Sequence[dict[str, Any]]) -> str:
         lines.append(
             f"| {cfg}: {name} | {_check(slip)} | {_check(rel)} | {_check(prot)} "
             f"| {format_mean_sd(_num(rs, 'n_slip'), 1)} | {format_mean_sd(_num(rs, 'fn_peak'), 1)} "
-            f"| {format_mean_sd(_num(rs, 'effort_range'), 0)} "
+            f"| {format_mean_sd(_num(rs, 'effort_range'), 0)} | {format_count(_successes(rs), n)} "
             f"| {sum(bool(v) for v in _num(rs, 'dropped'))}/{n} "
             f"| {sum(bool(v) for v in _num(rs, 'deformed'))}/{n} "
-            f"| {format_count(_successes(rs), n)} |"
+            f"| {format_mean_sd(_opt(rs, 'n_release'), 1)} | {format_mean_sd(_opt(rs, 'n_protect'), 1)} "
+            f"| {format_mean_sd(_opt(rs, 'permanent_set_mm'), 2)} |"
         )
     lines.append("")
     if "D" in by_cfg and any(c in by_cfg for c in "ABC"):
@@ -122,8 +129,8 @@ def pour_table(rows: Sequence[dict[str, Any]]) -> str:
     angle and poured volume, Wilson intervals and Fisher's exact test (reflex vs frozen)."""
     lines = [
         "| Volume | Reflex | Success [95 % Wilson] | Slip % | Δe | S_y^peak | min F_n (weaker) "
-        "| max drift (°) | poured (ml) | Drops | Deformed |",
-        "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+        "| max drift (°) | poured (ml) | Drops | Deformed | N_slip | N_rel | N_prot |",
+        "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     volumes = sorted({float(r["volume_ml"]) for r in rows})
     fisher_lines = []
@@ -142,7 +149,9 @@ def pour_table(rows: Sequence[dict[str, Any]]) -> str:
                 f"| {format_mean_sd(_num(rs, 'slip_pct'), 0)} | {format_mean_sd(_num(rs, 'effort_range'), 0)} "
                 f"| {format_mean_sd(_num(rs, 'sy_peak'), 2)} | {format_mean_sd(_num(rs, 'fn_min_weaker'), 2)} "
                 f"| {format_mean_sd(_num(rs, 'drift_max_deg'), 1)} | {format_mean_sd(_num(rs, 'water_poured_ml'), 1)} "
-                f"| {sum(bool(v) for v in _num(rs, 'dropped'))}/{n} | {sum(bool(v) for v in _num(rs, 'deformed'))}/{n} |"
+                f"| {sum(bool(v) for v in _num(rs, 'dropped'))}/{n} | {sum(bool(v) for v in _num(rs, 'deformed'))}/{n} "
+                f"| {format_mean_sd(_opt(rs, 'n_slip'), 1)} | {format_mean_sd(_opt(rs, 'n_release'), 1)} "
+                f"| {format_mean_sd(_opt(rs, 'n_protect'), 1)} |"
             )
         if per["frozen"] and per["reflex"]:
             fisher_lines.append(_fisher_line(f"{vol:g} ml", per["reflex"], per["frozen"]))

@@ -197,6 +197,13 @@ def env_control_hz(env, default: float = 12.0) -> float:
     return default
 
 
+def deform_threshold_mm(env) -> float:
+    """The cup's permanent set counted as irreversible deformation (privileged; NaN if unknown)."""
+    spec = getattr(getattr(env.unwrapped, "world", None), "spec", None)
+    value = getattr(spec, "deform_threshold_mm", None)
+    return float(value) if value is not None else math.nan
+
+
 def env_timeline(env) -> list[tuple[float, float, str]]:
     """``env.unwrapped.timeline()`` as plain tuples (empty when the env has none)."""
     fn = getattr(env.unwrapped, "timeline", None)

@@ -202,7 +202,17 @@ class DisBackend(_RoiBackend):
         super().__init__(params.flow_roi_margin, params.flow_downscale)
         if params.dis_preset not in _DIS_PRESETS:
             raise ValueError(ERR_UNKNOWN_DIS_PRESET.format(name=params.dis_preset))
+        self._preset = params.dis_preset
         self._dis = cv2.DISOpticalFlow_create(_DIS_PRESETS[params.dis_preset])
+
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        state["_dis"] = None  # OpenCV objects do not pickle; the flow keeps no state between calls
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._dis = cv2.DISOpticalFlow_create(_DIS_PRESETS[self._preset])
 
     def _flow_y(self, prev: np.ndarray, cur: np.ndarray) -> np.ndarray:
         return self._dis.calc(prev, cur, None)[..., 1]

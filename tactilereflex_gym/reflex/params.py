@@ -81,8 +81,11 @@ class ReflexParams:
     """Process the two sensors in two threads (OpenCV releases the GIL)."""
     brightness_compensation: bool = True
     """Subtract the frame-wide median of I - I_ref before |.|, cancelling global brightness shifts."""
-    max_support_fraction: float = 0.9
-    """A support covering more of the frame than this marks the frame implausible (fails closed)."""
+    max_support_fraction: float = 1.0
+    """A support covering more of the frame than this marks the frame implausible (1 = never).
+
+    Off by default: a hard squeeze legitimately lights up the whole gel, and an invalid frame
+    blocks force protection too."""
     max_roughness_ratio: float = 4.0
     """A frame whose pixel-to-pixel roughness exceeds this multiple of the reference's is garbage
     (corrupted transfer, noise) and is marked implausible (fails closed)."""

@@ -32,6 +32,8 @@ _GRID = 8
 # a frame whose sampled grey levels span fewer than this many levels (P2..P98) carries no
 # image (camera dropout, lens cap, saturated exposure)
 _MIN_SPREAD = 2.0
+# fewest background grid samples for a brightness-offset estimate
+_MIN_BACKGROUND = 25
 
 
 def _roughness(frame: np.ndarray) -> float:
@@ -119,6 +121,8 @@ class _Sensor:
 
     def reset(self) -> None:
         self.prev: np.ndarray | None = None
+        self.prev_mask: np.ndarray | None = None
+        self.offset = 0.0
         self.fn_ema: float | None = None
         self.sy_ema: float | None = None
 
@@ -140,9 +144,18 @@ class _Sensor:
         plausible = bool(hi - lo >= _MIN_SPREAD) and _roughness(frame) <= self.p.max_roughness_ratio * self.ref_rough
         if not self.p.brightness_compensation:
             return cv2.absdiff(frame, self.ref_u8), 0.0, plausible
-        # the median of the signed difference is the global shift as long as contact covers
-        # under half the frame; larger contact only makes the offset conservative (smaller dI)
-        offset = float(np.median(grid.astype(np.int16) - self.ref_u8[::_GRID, ::_GRID]))
+        # the global shift is the median of I - I_ref over the grid pixels that were not in
+        # contact on the previous frame: contact must not pull the estimate up (that would lower
+        # dI and F_n, i.e. weaken force protection). With under 10 % of the gel free of contact
+        # the whole grid is used (the estimate is then biased towards the contact level).
+        signed = grid.astype(np.int16) - self.ref_u8[::_GRID, ::_GRID]
+        background = signed
+        if self.prev_mask is not None:
+            background = signed[self.prev_mask[::_GRID, ::_GRID] == 0]
+        if background.size < max(_MIN_BACKGROUND, grid.size // 10):
+            background = signed
+        self.offset = float(np.median(background))
+        offset = self.offset
         diff = cv2.subtract(frame, self.ref_u8, dtype=cv2.CV_16S)
         return cv2.convertScaleAbs(diff, alpha=1.0, beta=-offset), offset, plausible
 
@@ -167,6 +180,8 @@ class _Sensor:
         self.fn_ema = fn_raw if self.fn_ema is None else a * fn_raw + (1 - a) * self.fn_ema
         self.sy_ema = sy_raw if self.sy_ema is None else a * sy_raw + (1 - a) * self.sy_ema
         self.prev = frame
+        # grown by the opening kernel so the contact's faint rim stays out of the background sample
+        self.prev_mask = cv2.dilate(mask, self.kernel) if p.brightness_compensation else None
         reading = SensorReading(
             fn_raw=fn_raw,
             cop=cop,
@@ -196,6 +211,17 @@ class TactileProxies:
         self._shape: tuple[int, int] | None = None
         self.last_masks: tuple[np.ndarray, np.ndarray] | None = None
         """Contact masks of the last update (uint8, 255 = support), for display and calibration."""
+
+    def __getstate__(self) -> dict:
+        # the worker thread cannot be pickled or deep-copied (vector envs, checkpoints): recreate it
+        state = self.__dict__.copy()
+        state["_pool"] = None
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        if self.params.parallel_sensors:
+            self._pool = ThreadPoolExecutor(max_workers=1)
 
     @property
     def has_reference(self) -> bool:

@@ -80,10 +80,14 @@ class TactileSensorModel:
         self.node_x = ((np.arange(self.nx) + 0.5) * self.cx - 0.5).astype(np.float32)
         self.node_y = ((np.arange(self.ny) + 0.5) * self.cy - 0.5).astype(np.float32)
         self.gpx, self.gpy = np.meshgrid(self.node_x, self.node_y)
-        self.base_x, self.base_y = np.meshgrid(np.arange(self.width, dtype=np.float32),
-                                               np.arange(self.height, dtype=np.float32))
+        base_x, base_y = np.meshgrid(np.arange(self.width, dtype=np.float32),
+                                     np.arange(self.height, dtype=np.float32))
+        self.base_xy = np.stack([base_x, base_y], axis=-1)
         self._cell_ix, self._cell_iy = np.meshgrid(np.arange(self.nx, dtype=np.float32),
                                                    np.arange(self.ny, dtype=np.float32))
+        # depth moments (sum, first and second) in one matrix product: [1, x, y, x^2, xy, y^2]
+        gx64, gy64 = self.gpx.ravel().astype(np.float64), self.gpy.ravel().astype(np.float64)
+        self._moment_design = np.stack([np.ones_like(gx64), gx64, gy64, gx64 * gx64, gx64 * gy64, gy64 * gy64], axis=1)
         self._affine_design = np.stack([self.gpx.ravel(), self.gpy.ravel(), np.ones(self.gpx.size)], axis=1)
         self.last_contacts: tuple[PadContact, PadContact] | None = None
         self.reset(np.random.default_rng(0))
@@ -132,13 +136,14 @@ class TactileSensorModel:
         return self._render_pad(contacts[0], 0), self._render_pad(contacts[1], 1)
 
     def _up(self, grid: np.ndarray, roi: tuple[int, int, int, int], extrapolate: bool) -> np.ndarray:
-        """Bilinear upsampling of grid cells ``roi`` = (row0, row1, col0, col1) to full resolution.
+        """Bilinear upsampling of grid cells ``roi`` = (row0, row1, col0, col1) to full resolution
+        (``grid`` is (ny, nx) or (ny, nx, channels)).
 
         The border is padded by one node (linear extrapolation or replication) so that edge pixels
         interpolate instead of clamping; integer cell sizes keep node centres exact.
         """
         if extrapolate:
-            g = np.empty((self.ny + 2, self.nx + 2), np.float32)
+            g = np.empty((self.ny + 2, self.nx + 2) + grid.shape[2:], np.float32)
             g[1:-1, 1:-1] = grid
             g[1:-1, 0] = 2 * grid[:, 0] - grid[:, 1]
             g[1:-1, -1] = 2 * grid[:, -1] - grid[:, -2]
@@ -196,21 +201,25 @@ class TactileSensorModel:
         self._gel_twist[side] += a * (tw - self._gel_twist[side])
         return self._gel_load[side], self._gel_twist[side]
 
+    def _moments(self, depth: np.ndarray) -> tuple[float, float, float, np.ndarray]:
+        """Total, centroid (x, y) in px and the 2x2 covariance of a depth grid (total > 0)."""
+        m = depth.ravel().astype(np.float64) @ self._moment_design
+        total = float(m[0])
+        cx, cy = m[1] / total, m[2] / total
+        cov = np.array([[m[3] / total - cx * cx, m[4] / total - cx * cy],
+                        [m[4] / total - cx * cy, m[5] / total - cy * cy]])
+        return total, float(cx), float(cy), cov
+
     def _tilt(self, depth: np.ndarray, ft: np.ndarray, fn: float) -> np.ndarray:
         """Re-weight the depth linearly so its centroid moves by pressure_tilt_m * F_t / F_n."""
         lever = self.params.pressure_tilt_m
-        total = float(depth.sum())
-        if lever <= 0 or fn <= 0 or total <= 0:
+        if lever <= 0 or fn <= 0 or not depth.any():
             return depth
+        _, cx, cy, cov = self._moments(depth)
         shift = lever * ft / fn * self.px_per_m                     # full-res px, (x, y)
-        cx = float((depth * self.gpx).sum() / total)
-        cy = float((depth * self.gpy).sum() / total)
-        dx, dy = self.gpx - cx, self.gpy - cy
-        cov = np.array([[(depth * dx * dx).sum(), (depth * dx * dy).sum()],
-                        [(depth * dx * dy).sum(), (depth * dy * dy).sum()]]) / total
         k = np.linalg.solve(cov + 1e-6 * np.eye(2), shift)
         # clipped: the centre of pressure cannot leave the contact (saturates for large loads)
-        factor = np.clip(1.0 + k[0] * dx + k[1] * dy, 0.0, 2.0)
+        factor = np.clip(1.0 + k[0] * (self.gpx - cx) + k[1] * (self.gpy - cy), 0.0, 2.0)
         return (depth * factor).astype(np.float32)
 
     def _render_pad(self, c: PadContact, side: int) -> np.ndarray:
@@ -221,12 +230,13 @@ class TactileSensorModel:
             warnings.warn(WARN_NONFINITE, RuntimeWarning, stacklevel=3)
             c = PadContact(0.0, np.zeros(2), 0.0, np.full_like(c.gap, np.inf), np.full_like(c.surf, np.nan))
         depth = self._depth(c)
-        ft, tz = self._play(c, side, bool(depth.max() > 0))
-        depth = self._tilt(depth, ft, c.fn)
+        contact = bool(depth.max() > 0)
+        ft, tz = self._play(c, side, contact)
+        depth = self._tilt(depth, ft, c.fn) if contact else depth
         gain = 1.0 + p.gain_flicker_std * float(rng.standard_normal())
         jx, jy = (float(v) for v in p.jitter_std_m * self.px_per_m * rng.standard_normal(2))
         noise = self.noise[side].draw(rng)
-        if not depth.max() > 0:
+        if not contact:
             return cv2.addWeighted(self.gels_v[side], gain, noise, 1.0, 0.0, dtype=cv2.CV_8U)
 
         # elastic displacement of the gel surface (full-res pixels), spread around the contact; the
@@ -234,20 +244,20 @@ class TactileSensorModel:
         sigma = max(p.shear_spread_m / self.cell_m, 0.5)
         wgt = cv2.GaussianBlur(depth, (0, 0), sigma, borderType=cv2.BORDER_CONSTANT)
         wgt /= max(float(wgt.max()), 1e-12)
-        total = float(depth.sum())
-        cxp = float((depth * self.gpx).sum() / total)
-        cyp = float((depth * self.gpy).sum() / total)
+        _, cxp, cyp, _ = self._moments(depth)
         theta = p.twist_compliance_rad_per_nm * tz
         sx, sy = (float(v) for v in ft * p.shear_compliance_m_per_n * self.px_per_m)
-        ux = (wgt * (sx + jx - theta * (self.gpy - cyp))).astype(np.float32)
-        uy = (wgt * (sy + jy + theta * (self.gpx - cxp))).astype(np.float32)
+        u = np.empty((self.ny, self.nx, 2), np.float32)
+        u[..., 0] = wgt * (sx + jx - theta * (self.gpy - cyp))
+        u[..., 1] = wgt * (sy + jy + theta * (self.gpx - cxp))
+        ux, uy = u[..., 0], u[..., 1]
 
         img = self.gels_v[side].copy()
         roi = self._bbox(wgt > 0.02)
         rs, cs = self._pixels(roi)
-        map_x = self.base_x[rs, cs] - self._up(ux, roi, True)
-        map_y = self.base_y[rs, cs] - self._up(uy, roi, True)
-        img[rs, cs] = cv2.remap(self.gels_v[side], map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
+        # one 2-channel (x, y) map per remap: half the upsampling calls of separate x/y maps
+        maps = self.base_xy[rs, cs] - self._up(u, roi, True)
+        img[rs, cs] = cv2.remap(self.gels_v[side], maps, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
         croi = self._bbox(depth > 0)
         rs, cs = self._pixels(croi)
         img[rs, cs] += self._contact_layer(c, depth, ux, uy, side, croi) * self.vignette[rs, cs]
@@ -263,27 +273,28 @@ class TactileSensorModel:
         vis = np.clip(depth / p.texture_full_depth_m, 0.0, 1.0)
         # the imprint lives on the gel surface, so it is carried by the gel's shear too (this is what
         # moves the centre of pressure when the tangential load changes)
-        mx = (self._cell_ix - ux / self.cx).astype(np.float32)
-        my = (self._cell_iy - uy / self.cy).astype(np.float32)
-        overlay = cv2.remap(overlay.astype(np.float32), mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
-        vis = cv2.remap(vis.astype(np.float32), mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
+        cell_maps = np.empty((self.ny, self.nx, 2), np.float32)
+        cell_maps[..., 0] = self._cell_ix - ux / self.cx
+        cell_maps[..., 1] = self._cell_iy - uy / self.cy
+        shade = np.empty((self.ny, self.nx, 2), np.float32)
+        shade[..., 0] = overlay
+        shade[..., 1] = vis
+        shade = cv2.remap(shade, cell_maps, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
 
         hit = np.isfinite(c.surf[..., 0]).ravel()
         tex = c.surf.reshape(-1, 2) / self.texel_m
         design = self._affine_design[hit]
         # least-squares affine fit via the 3x3 normal equations (regularised: a line of hits is rank 2)
         ata = design.T @ design
-        coef = np.linalg.solve(ata + 1e-9 * np.trace(ata) * np.eye(3), design.T @ tex[hit])
+        coef = np.linalg.solve(ata + 1e-9 * float(ata[0, 0] + ata[1, 1] + ata[2, 2]) * np.eye(3), design.T @ tex[hit])
         # misses take the affine fit, so interpolation near the contact edge stays on the surface
         tex = np.where(hit[:, None], tex, self._affine_design @ coef)
         jac = coef[:2]                                    # d(texel)/d(pixel)
-        ts = tex[:, 0].reshape(self.ny, self.nx) - (jac[0, 0] * ux + jac[1, 0] * uy)
-        tt = tex[:, 1].reshape(self.ny, self.nx) - (jac[0, 1] * ux + jac[1, 1] * uy)
-        ts -= math.floor(float(ts.min()) / TEXTURE_TEXELS) * TEXTURE_TEXELS
-        tt -= math.floor(float(tt.min()) / TEXTURE_TEXELS) * TEXTURE_TEXELS
-        tex_img = cv2.remap(self.textures[side], self._up(ts.astype(np.float32), roi, True),
-                            self._up(tt.astype(np.float32), roi, True), cv2.INTER_LINEAR,
+        tmap = np.empty((self.ny, self.nx, 2), np.float32)
+        tmap[..., 0] = tex[:, 0].reshape(self.ny, self.nx) - (jac[0, 0] * ux + jac[1, 0] * uy)
+        tmap[..., 1] = tex[:, 1].reshape(self.ny, self.nx) - (jac[0, 1] * ux + jac[1, 1] * uy)
+        tmap -= np.floor(tmap.reshape(-1, 2).min(axis=0) / TEXTURE_TEXELS) * TEXTURE_TEXELS
+        tex_img = cv2.remap(self.textures[side], self._up(tmap, roi, True), None, cv2.INTER_LINEAR,
                             borderMode=cv2.BORDER_WRAP)
-        layer = self._up(overlay.astype(np.float32), roi, False)
-        layer += self._up(vis.astype(np.float32), roi, False) * tex_img
-        return layer
+        shade = self._up(shade, roi, False)
+        return shade[..., 0] + shade[..., 1] * tex_img

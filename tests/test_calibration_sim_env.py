@@ -1,0 +1,29 @@
+"""Phase 1 runner on the real simulated protocol env (CalibrationProtocol-v0), small and fast."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+
+from tactilereflex_gym.experiments import phase1_calibration as ph1
+from tactilereflex_gym.reflex import ReflexParams
+from tactilereflex_gym.sim.tactile import TactileConfig
+
+
+def test_sim_protocol_calibrates_and_writes_loadable_params(tmp_path):
+    pytest.importorskip("tactilereflex_gym.envs.calibration_env")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # few-samples warnings: this run is deliberately short
+        result, paths = ph1.run_sim_calibration(
+            "soft", tmp_path, episodes=1, static_hold_s=10.0, progress=False,
+            tactile=TactileConfig(width=160, height=120))
+    params = ReflexParams.load(paths["params"])
+    assert params.notes["cup"] == "soft"
+    static_sy = result.samples["static_sy"]
+    assert np.percentile(static_sy, 99.9) <= params.theta_s <= min(result.samples["slip_peaks"])
+    assert 0 < params.f_stop < params.f_lim
+    assert params.theta_c < 0
+    text = paths["comparison"].read_text()
+    assert "| liftoff |" in text  # liftoffs are slip events, as in the paper's Exp. 2
