@@ -42,11 +42,11 @@ def main(argv: list[str] | None = None) -> int:
     recorded = dataset_summary(dataset)
     cfg = LearningEnvConfig.from_dict(recorded["env_config"])
     t0 = time.perf_counter()
-    net, losses = train_bc(
+    net, codec, losses = train_bc(
         dataset, args.epochs, args.batch_size, args.lr, seed=args.seed, only_successful=args.only_successful
     )
     train_s = time.perf_counter() - t0
-    out = save_bc_bundle(args.out, net, cfg, dataset.action_space, extra={"dataset_id": args.dataset_id})
+    out = save_bc_bundle(args.out, net, codec, cfg, extra={"dataset_id": args.dataset_id})
     report = {
         "dataset_id": args.dataset_id,
         "steps": dataset.total_steps,

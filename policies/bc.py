@@ -1,9 +1,13 @@
 """Behaviour cloning in torch from a recorded Minari dataset, and the policy that deploys the result.
 
 The network maps the policy observation (tactile images through a small CNN, proprioception and
-phase, or the lowdim proxies) to the *normalised* env action ``u`` in [-1, 1]^8 (absolute mapping of
-:class:`policies.ActionMapping`), trained with mean-squared error. A BC bundle folder holds
-``bc_model.pt`` (state dict) and ``bc_spec.json`` (env config, action bounds, network sizes).
+phase, or the lowdim proxies) to an encoded action (:class:`BCActionCodec`), trained with
+mean-squared error: the arm part as the joint-target *offset* from the measured joints (absolute
+targets would let the net learn "stay where you are", since the target always sits next to the
+state), the gripper part as an intent (closed / open) plus the effort of a closed grip; a closed
+intent is sent with the demonstrations' own closed stroke, so a small regression error never turns
+"hold" into "open" for the reflex. A BC bundle folder holds ``bc_model.pt`` (state dict) and
+``bc_spec.json`` (env config, action bounds, codec, network sizes).
 """
 
 from __future__ import annotations
@@ -16,7 +20,6 @@ import numpy as np
 import torch
 from torch import nn
 
-from .actions import ActionMapping
 from .learning_env import LearningEnvConfig
 from .observations import PolicyObservation
 
@@ -67,15 +70,58 @@ def _vector(obs: dict[str, np.ndarray]) -> np.ndarray:
     return np.concatenate([np.asarray(obs[k], np.float32) for k in VECTOR_KEYS if k in obs], axis=-1)
 
 
+class BCActionCodec:
+    """Env action <-> network target, with scales taken from the demonstrations themselves."""
+
+    def __init__(self, arm_scale: np.ndarray, closed_stroke: float, low: np.ndarray, high: np.ndarray) -> None:
+        self.arm_scale = np.asarray(arm_scale, dtype=np.float64)
+        self.closed_stroke = float(closed_stroke)
+        self.low = np.asarray(low, dtype=np.float64)
+        self.high = np.asarray(high, dtype=np.float64)
+
+    @classmethod
+    def fit(cls, actions: np.ndarray, qpos: np.ndarray, low: np.ndarray, high: np.ndarray) -> BCActionCodec:
+        delta = np.abs(actions[:, :6] - qpos)
+        arm_scale = delta.max(axis=0) + 1e-3  # the largest offset demonstrated maps to +-1
+        closed = actions[:, 7] > 0
+        closed_stroke = float(np.median(actions[closed, 6])) if closed.any() else 0.0
+        return cls(arm_scale, closed_stroke, low, high)
+
+    def encode(self, actions: np.ndarray, qpos: np.ndarray) -> np.ndarray:
+        out = np.empty((len(actions), 8), np.float32)
+        out[:, :6] = np.clip((actions[:, :6] - qpos) / self.arm_scale, -1.0, 1.0)
+        out[:, 6] = np.where(actions[:, 7] > 0, 1.0, -1.0)
+        out[:, 7] = np.clip(2.0 * actions[:, 7] / self.high[7] - 1.0, -1.0, 1.0)
+        return out
+
+    def decode(self, out: np.ndarray, qpos: np.ndarray) -> np.ndarray:
+        out = np.clip(np.nan_to_num(np.asarray(out, np.float64), nan=0.0), -1.0, 1.0)
+        a = np.empty(8)
+        a[:6] = np.asarray(qpos, np.float64) + self.arm_scale * out[:6]
+        if out[6] > 0:  # closed: the demonstrations' stroke, an effort that is never the open intent 0
+            a[6], a[7] = self.closed_stroke, max((out[7] + 1.0) * 0.5 * self.high[7], 1.0)
+        else:
+            a[6], a[7] = self.high[6], 0.0
+        return np.clip(a, self.low, self.high).astype(np.float32)
+
+    def to_dict(self) -> dict:
+        return {"arm_scale": self.arm_scale.tolist(), "closed_stroke": self.closed_stroke,
+                "low": self.low.tolist(), "high": self.high.tolist()}  # fmt: skip
+
+    @classmethod
+    def from_dict(cls, d: dict) -> BCActionCodec:
+        return cls(np.asarray(d["arm_scale"]), d["closed_stroke"], np.asarray(d["low"]), np.asarray(d["high"]))
+
+
 def dataset_arrays(
     dataset: Any, only_successful: bool = False
-) -> tuple[np.ndarray, np.ndarray | None, np.ndarray]:
-    """(vector features, tactile or None, env actions) of the steps of a Minari dataset.
+) -> tuple[np.ndarray, np.ndarray | None, np.ndarray, np.ndarray]:
+    """(vector features, tactile or None, env actions, arm_qpos) of the steps of a Minari dataset.
 
     ``only_successful`` keeps the episodes whose last step reports ``is_success`` (imitate the pours
     that worked, not the demonstrations the reflex could not save).
     """
-    vecs, tacs, acts = [], [], []
+    vecs, tacs, acts, qs = [], [], [], []
     for ep in dataset.iterate_episodes():
         if only_successful and not bool(np.asarray(ep.infos["is_success"])[-1]):
             continue
@@ -85,14 +131,11 @@ def dataset_arrays(
         if "tactile" in obs:
             tacs.append(obs["tactile"])
         acts.append(np.asarray(ep.actions, np.float32))
+        qs.append(np.asarray(obs["arm_qpos"], np.float64))
     if not acts or sum(len(a) for a in acts) == 0:
         raise ValueError(ERR_EMPTY_DATASET)
-    return np.concatenate(vecs), (np.concatenate(tacs) if tacs else None), np.concatenate(acts)
-
-
-def normalise_actions(actions: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.ndarray:
-    """Inverse of the absolute :class:`ActionMapping`: env actions -> [-1, 1]."""
-    return np.clip(2.0 * (actions - low) / (high - low) - 1.0, -1.0, 1.0).astype(np.float32)
+    tac = np.concatenate(tacs) if tacs else None
+    return np.concatenate(vecs), tac, np.concatenate(acts), np.concatenate(qs)
 
 
 def train_bc(
@@ -102,15 +145,16 @@ def train_bc(
     lr: float = 1e-3,
     seed: int = 0,
     only_successful: bool = False,
-) -> tuple[BCNet, list[float]]:
-    """Fit a :class:`BCNet` to the dataset; returns the net and the mean loss of each epoch."""
+) -> tuple[BCNet, BCActionCodec, list[float]]:
+    """Fit a :class:`BCNet` to the dataset; returns the net, its action codec and each epoch's mean loss."""
     if not (isinstance(epochs, int) and epochs > 0 and isinstance(batch_size, int) and batch_size > 0):
         raise ValueError(ERR_BC_ARGS.format(epochs=epochs, batch=batch_size))
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
-    vec, tac, act = dataset_arrays(dataset, only_successful)
+    vec, tac, act, qpos = dataset_arrays(dataset, only_successful)
     space = dataset.action_space
-    target = normalise_actions(act, space.low, space.high)
+    codec = BCActionCodec.fit(act, qpos, space.low, space.high)
+    target = codec.encode(act, qpos)
     net = BCNet(vec.shape[1], tuple(tac.shape[1:]) if tac is not None else None)
     opt = torch.optim.Adam(net.parameters(), lr=lr)
     vec_t, tgt_t = torch.from_numpy(vec), torch.from_numpy(target)
@@ -128,17 +172,18 @@ def train_bc(
             opt.step()
             total += loss.item() * len(idx)
         losses.append(total / len(order))
-    return net, losses
+    return net, codec, losses
 
 
-def save_bc_bundle(folder: str | Path, net: BCNet, cfg: LearningEnvConfig, action_space: Any, extra: dict | None = None) -> Path:
+def save_bc_bundle(
+    folder: str | Path, net: BCNet, codec: BCActionCodec, cfg: LearningEnvConfig, extra: dict | None = None
+) -> Path:
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     torch.save(net.state_dict(), folder / BC_MODEL_FILE)
     spec = {
         "env_config": cfg.to_dict(),
-        "action_low": np.asarray(action_space.low).tolist(),
-        "action_high": np.asarray(action_space.high).tolist(),
+        "codec": codec.to_dict(),
         "vector_dim": net.head[0].in_features - (32 * 3 * 4 if net.tactile_shape else 0),
         "tactile_shape": list(net.tactile_shape) if net.tactile_shape else None,
         "extra": extra or {},
@@ -161,7 +206,7 @@ class BCPolicy:
         self.net = BCNet(self.spec["vector_dim"], shape)
         self.net.load_state_dict(torch.load(folder / BC_MODEL_FILE, weights_only=True))
         self.net.eval()
-        self.mapping = ActionMapping(np.asarray(self.spec["action_low"]), np.asarray(self.spec["action_high"]))
+        self.codec = BCActionCodec.from_dict(self.spec["codec"])
         self._features: PolicyObservation | None = None
         self._step = 0
 
@@ -186,6 +231,6 @@ class BCPolicy:
         with torch.no_grad():
             u = self.net(vec, tac if self.net.tactile_shape else None).numpy()[0]
         self._step += 1
-        return self.mapping(u, self._step - 1)
+        return self.codec.decode(u, obs["arm_qpos"])
 
     __call__ = act

@@ -88,6 +88,8 @@ def test_pour_end_to_end_and_parallel_equals_serial(tmp_path, params_file):
     assert len(rows) == 4 and {r["condition"] for r in rows} == {"frozen", "reflex"}
     frozen = [r for r in rows if r["condition"] == "frozen"]
     assert all(float(r["effort_range"]) == 0.0 for r in frozen)  # frozen effort by construction
+    # our slip fraction over the execution phase counts exactly the wrapper's FROZEN_SLIP frames
+    assert all(int(r["slip_frames"]) == int(r["n_frozen_slip"]) for r in frozen)
     for a, b in zip(serial.results, parallel.results, strict=True):
         assert a.spec.label == b.spec.label
         assert a.metrics["slip_pct"] == b.metrics["slip_pct"]

@@ -70,11 +70,16 @@ def test_dataset_guards(recorded, tmp_path):
 def test_tiny_bc_epochs_reduce_the_loss_and_deploy(recorded, tmp_path):
     root, _ = recorded
     ds = load_demonstrations(root, DATASET)
-    vec, tac, act = dataset_arrays(ds)
-    assert len(vec) == len(act) == ds.total_steps and tac.shape[1:] == (2, 48, 64)
-    net, losses = train_bc(ds, epochs=4, batch_size=32, seed=0)
+    vec, tac, act, qpos = dataset_arrays(ds)
+    assert len(vec) == len(act) == len(qpos) == ds.total_steps and tac.shape[1:] == (2, 48, 64)
+    net, codec, losses = train_bc(ds, epochs=4, batch_size=32, seed=0)
     assert losses[-1] < losses[0]
-    bundle = save_bc_bundle(tmp_path / "bc", net, CFG, ds.action_space)
+    # the codec round-trips the demonstrated actions (arm exactly, gripper as intent + effort)
+    back = np.array([codec.decode(t, q) for t, q in zip(codec.encode(act, qpos), qpos, strict=True)])
+    np.testing.assert_allclose(back[:, :6], act[:, :6], atol=1e-5)
+    np.testing.assert_array_equal(back[:, 7] > 0, act[:, 7] > 0)
+    np.testing.assert_allclose(back[act[:, 7] > 0, 7], act[act[:, 7] > 0, 7], rtol=1e-4)
+    bundle = save_bc_bundle(tmp_path / "bc", net, codec, CFG)
     policy = BCPolicy(bundle)
     res = evaluate_policy(policy, CFG, n_episodes=1, seed=0, max_steps=30)
     assert 0.0 <= res["success_rate"] <= 1.0 and res["episodes"][0]["steps"] <= 30

@@ -44,6 +44,7 @@ _REFLEX_KEYS: dict[str, tuple[str, ...]] = {
     "n_slip": ("n_slip",),
     "n_protect": ("n_protect",),
     "n_release": ("n_release",),
+    "n_frozen_slip": ("n_frozen_slip",),
 }
 
 _INFO_KEYS = (

@@ -93,8 +93,9 @@ def pour_metrics(
     """Per-trial metrics of the paper's Phase 3 (pure function of the recorded series).
 
     ``success``: water entered the target (``water_poured_ml`` >= the env's ``MIN_POURED_ML`` at the
-    end) with no drop and no irreversible deformation at any step. ``slip_pct``: execution frames where a sensor in contact has raw
-    S_y >= theta_s. ``fn_min_weaker``: the minimum raw F_n of the sensor with the lower mean F_n.
+    end) with no drop and no irreversible deformation at any step. ``slip_pct``: execution frames
+    where a sensor in contact has raw S_y >= theta_s (equals the wrapper's FROZEN_SLIP count for
+    the baseline). ``fn_min_weaker``: the minimum raw F_n of the sensor with the lower mean F_n.
     ``drift_max_deg``: the largest |drift angle| of the cup in the grip (privileged), over the frames
     before any drop.
     """
@@ -126,6 +127,7 @@ def pour_metrics(
         "deformed": deformed,
         "physics_unstable": unstable,
         "slip_pct": 100.0 * float(slip.mean()) if n_ex else math.nan,
+        "slip_frames": int(slip.sum()),
         "effort_range": float(np.nanmax(effort) - np.nanmin(effort)) if n_ex else math.nan,
         "effort_max": nanmax(effort),
         "sy_peak": nanmax(sy),
@@ -137,6 +139,7 @@ def pour_metrics(
         "n_slip": count_or_sum(series, "n_slip", "fired_slip"),
         "n_release": count_or_sum(series, "n_release", "fired_release"),
         "n_protect": count_or_sum(series, "n_protect", "fired_protect"),
+        "n_frozen_slip": int(np.nanmax(series["n_frozen_slip"])) if np.isfinite(series["n_frozen_slip"]).any() else 0,
         "permanent_set_mm": nanmax(series["permanent_set_mm"]),
         "execution_frames": n_ex,
         "duration_s": float(series["t"][-1]) if len(series["t"]) else math.nan,

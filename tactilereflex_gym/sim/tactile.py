@@ -217,7 +217,12 @@ class TactileSensorModel:
             return depth
         _, cx, cy, cov = self._moments(depth)
         shift = lever * ft / fn * self.px_per_m                     # full-res px, (x, y)
-        k = np.linalg.solve(cov + 1e-6 * np.eye(2), shift)
+        # 2x2 solve in closed form (np.linalg.solve's overhead is most of the cost at this size)
+        a, b, d = cov[0, 0] + 1e-6, cov[0, 1], cov[1, 1] + 1e-6
+        det = a * d - b * b
+        if not det > 0:
+            return depth
+        k = ((d * shift[0] - b * shift[1]) / det, (a * shift[1] - b * shift[0]) / det)
         # clipped: the centre of pressure cannot leave the contact (saturates for large loads)
         factor = np.clip(1.0 + k[0] * (self.gpx - cx) + k[1] * (self.gpy - cy), 0.0, 2.0)
         return (depth * factor).astype(np.float32)
@@ -233,8 +238,9 @@ class TactileSensorModel:
         contact = bool(depth.max() > 0)
         ft, tz = self._play(c, side, contact)
         depth = self._tilt(depth, ft, c.fn) if contact else depth
-        gain = 1.0 + p.gain_flicker_std * float(rng.standard_normal())
-        jx, jy = (float(v) for v in p.jitter_std_m * self.px_per_m * rng.standard_normal(2))
+        z = rng.standard_normal(3)   # one draw per frame: gain flicker and the (x, y) jitter
+        gain = 1.0 + p.gain_flicker_std * float(z[0])
+        jx, jy = float(z[1]) * p.jitter_std_m * self.px_per_m, float(z[2]) * p.jitter_std_m * self.px_per_m
         noise = self.noise[side].draw(rng)
         if not contact:
             return cv2.addWeighted(self.gels_v[side], gain, noise, 1.0, 0.0, dtype=cv2.CV_8U)
@@ -267,7 +273,9 @@ class TactileSensorModel:
                        side: int, roi: tuple[int, int, int, int]) -> np.ndarray:
         """Depth brightness + shading + object texture imprint in ``roi`` (grey levels, before vignette)."""
         p = self.params
-        gy_, gx_ = np.gradient(depth, self.cell_m)
+        half = 0.5 / self.cell_m
+        gx_ = cv2.Sobel(depth, cv2.CV_32F, 1, 0, ksize=1, scale=half, borderType=cv2.BORDER_REPLICATE)
+        gy_ = cv2.Sobel(depth, cv2.CV_32F, 0, 1, ksize=1, scale=half, borderType=cv2.BORDER_REPLICATE)
         light = (math.cos(p.light_angle_rad), math.sin(p.light_angle_rad))
         overlay = (p.depth_gain_grey_per_mm * 1e3) * depth + p.shading_gain_grey * (gx_ * light[0] + gy_ * light[1])
         vis = np.clip(depth / p.texture_full_depth_m, 0.0, 1.0)

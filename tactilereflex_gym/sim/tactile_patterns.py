@@ -70,10 +70,11 @@ class NoiseBank:
         shape = (self.ENTRIES, height + self.MARGIN, width + self.MARGIN)
         self.bank = (rng.standard_normal(shape, dtype=np.float32) * np.float32(std))
         self._last = -1
+        self._highs = np.array([self.ENTRIES - 1, self.MARGIN, self.MARGIN])
 
     def draw(self, rng: np.random.Generator) -> np.ndarray:
-        k = int(rng.integers(self.ENTRIES - 1))
+        """A noise frame (a view) from a different bank entry than the previous draw."""
+        k, oy, ox = (int(v) for v in rng.integers(self._highs))
         k = k if k < self._last or self._last < 0 else k + 1
         self._last = k
-        oy, ox = (int(v) for v in rng.integers(self.MARGIN, size=2))
         return self.bank[k, oy:oy + self.h, ox:ox + self.w]
