@@ -36,8 +36,11 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     real = p.add_argument_group("real robot (--real)")
     real.add_argument("--real", action="store_true", help="run the protocol on the real Piper + MC-Tac sensors")
     real.add_argument("--can-channel", default="can0", help="SocketCAN channel of the Piper")
-    real.add_argument("--cameras", nargs=2, type=int, default=None, metavar=("LEFT", "RIGHT"),
-                      help="OpenCV camera indices of the left and right tactile sensors")
+    real.add_argument("--cameras", nargs=2, type=str, default=None, metavar=("LEFT", "RIGHT"),
+                      help="left and right tactile cameras: OpenCV indices, /dev/videoN paths or video files")
+    from tactilereflex_gym.hardware.real_calibration import add_real_calibration_args
+
+    add_real_calibration_args(real)
     p.set_defaults(func=run)
     return p
 
@@ -46,7 +49,11 @@ def run(args: argparse.Namespace) -> int:
     if args.real:
         from tactilereflex_gym.hardware.real_calibration import run_real_calibration
 
-        return int(run_real_calibration(args) or 0)
+        try:
+            return int(run_real_calibration(args) or 0)
+        except (RuntimeError, ConnectionError, ValueError) as exc:
+            print(f"tactilereflex calibrate --real: error: {exc}", file=sys.stderr)
+            return 2
 
     from tactilereflex_gym.experiments.phase1_calibration import run_sim_calibration
     from tactilereflex_gym.reflex import ReflexParams
