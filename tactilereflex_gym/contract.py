@@ -21,6 +21,16 @@ import numpy as np
 
 STROKE_MAX_M = 0.07
 EFFORT_MAX = 5000.0
+PIPER_JOINT_LIMITS_RAD = (
+    (-2.6179, 2.6179),
+    (0.0, 3.14),
+    (-2.967, 0.0),
+    (-1.745, 1.745),
+    (-1.22, 1.22),
+    (-2.09439, 2.09439),
+)
+"""Joint limits of the Piper (piper_sdk's C_PiperParamManager / JointCtrl docs), radians: the sim arm
+and the real env share them, so both have the same action space."""
 
 ERR_NO_CONTRACT = (
     "{env} does not declare the gripper/tactile contract: it needs a `gripper_tactile_contract` "

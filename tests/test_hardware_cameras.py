@@ -8,14 +8,6 @@ import pytest
 
 from tactilereflex_gym.hardware.cameras import OpenCVCamera, TactilePair, make_frame_source
 from tactilereflex_gym.hardware.frames import PlaybackSource, RenderedSource
-from tactilereflex_gym.hardware.testing import leaked_threads, live_threads
-
-
-@pytest.fixture
-def no_leaks():
-    before = live_threads()
-    yield
-    assert leaked_threads(before) == []
 
 
 @pytest.fixture

@@ -9,15 +9,7 @@ from tactilereflex_gym.hardware import protocol as P
 from tactilereflex_gym.hardware.grasp_scene import wait_until
 from tactilereflex_gym.hardware.piper_link import CAN_UP_HINT, PiperLink
 from tactilereflex_gym.hardware.sim_node import SimulatedPiperNode
-from tactilereflex_gym.hardware.testing import leaked_threads, live_threads, sdk_singletons, unique_channel
-
-
-@pytest.fixture
-def no_leaks():
-    before = live_threads()
-    yield
-    assert leaked_threads(before) == []
-    assert sdk_singletons() == []
+from tactilereflex_gym.hardware.testing import sdk_singletons, unique_channel
 
 
 @pytest.fixture

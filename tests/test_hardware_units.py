@@ -5,10 +5,10 @@ import math
 import numpy as np
 import pytest
 
+from tactilereflex_gym.contract import PIPER_JOINT_LIMITS_RAD
 from tactilereflex_gym.hardware import protocol as P
 from tactilereflex_gym.hardware.units import (
     ERR_NONFINITE,
-    PIPER_JOINT_LIMITS_RAD,
     clip_gripper,
     clip_joints,
     effort_to_sdk,

@@ -10,7 +10,7 @@ import pytest
 from tactilereflex_gym.hardware import protocol as P
 from tactilereflex_gym.hardware.grasp_scene import wait_until
 from tactilereflex_gym.hardware.piper_link import LinkHealth
-from tactilereflex_gym.hardware.testing import leaked_threads, live_threads, sdk_singletons, simulated_env
+from tactilereflex_gym.hardware.testing import simulated_env
 from tactilereflex_gym.hardware.watchdog import FrameHealth, SafetyFault, Watchdog, WatchdogConfig
 
 DETECT_S = 0.150
@@ -18,14 +18,6 @@ DETECT_S = 0.150
 # limits, so that a briefly starved thread on a loaded CI machine cannot trip a different fault first.
 CAN_UNDER_TEST = WatchdogConfig(camera_stale_s=1.0, camera_frozen_s=1.0)
 CAMERA_UNDER_TEST = WatchdogConfig(stale_s=1.0, frozen_feedback_s=1.0)
-
-
-@pytest.fixture
-def no_leaks():
-    before = live_threads()
-    yield
-    assert leaked_threads(before) == []
-    assert sdk_singletons() == []
 
 
 def _healthy(**kw) -> LinkHealth:

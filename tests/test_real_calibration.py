@@ -24,7 +24,7 @@ def test_calibrate_cli_options_map_onto_the_protocol():
                   "--episodes", "3", "--static-hold-s", "40")
     cfg = _config_from_args(args)
     assert cfg.static_s == 120.0 and cfg.unloads == 3  # one 2-min hold, one unload per trial
-    assert _cameras_from_args(args) == (2, 3)
+    assert _cameras_from_args(args) == ("2", "3")  # indices, /dev/videoN paths or files; opened by cameras.py
     assert _size_from_args(args) == (240, 320)
 
 

@@ -8,20 +8,11 @@ import pytest
 
 from tactilereflex_gym.hardware.dry_run import run_dry_run
 from tactilereflex_gym.hardware.real_calibration import run_real_calibration
-from tactilereflex_gym.hardware.testing import leaked_threads, live_threads, sdk_singletons
-from tactilereflex_gym.hardware.watchdog import WatchdogConfig
+from tactilereflex_gym.hardware.testing import RELAXED_LIVENESS
 
 # Liveness timing is tested in test_hardware_watchdog.py; here a loaded CI core must not end the
 # grasp early, so the liveness limits are relaxed (every other check stays as in production).
-RELAXED = WatchdogConfig(stale_s=1.0, camera_stale_s=1.0, camera_frozen_s=1.0)
-
-
-@pytest.fixture
-def no_leaks():
-    before = live_threads()
-    yield
-    assert leaked_threads(before) == []
-    assert sdk_singletons() == []
+RELAXED = RELAXED_LIVENESS
 
 
 def test_reflex_holds_the_grasp_that_fixed_effort_drops(no_leaks):

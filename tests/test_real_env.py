@@ -6,32 +6,20 @@ import gymnasium
 import numpy as np
 import pytest
 
-from tactilereflex_gym.contract import GripperTactileContract, missing_contract_parts
+from tactilereflex_gym.contract import PIPER_JOINT_LIMITS_RAD, GripperTactileContract, missing_contract_parts
 from tactilereflex_gym.envs.piper_env import ERR_ARM_MODE, PiperEnv
 from tactilereflex_gym.hardware.cameras import ERR_CAMERA_OPEN
 from tactilereflex_gym.hardware.frames import PlaybackSource
 from tactilereflex_gym.hardware.grasp_scene import wait_until
 from tactilereflex_gym.hardware.piper_link import CAN_UP_HINT
 from tactilereflex_gym.hardware.testing import (
-    leaked_threads,
-    live_threads,
-    sdk_singletons,
+    RELAXED_LIVENESS,
     simulated_env,
     unique_channel,
 )
-from tactilereflex_gym.hardware.units import PIPER_JOINT_LIMITS_RAD
-from tactilereflex_gym.hardware.watchdog import WatchdogConfig
 
 # liveness timing is tested in test_hardware_watchdog.py; a loaded CI core must not end these episodes
-RELAXED = WatchdogConfig(stale_s=1.0, camera_stale_s=1.0, camera_frozen_s=1.0)
-
-
-@pytest.fixture
-def no_leaks():
-    before = live_threads()
-    yield
-    assert leaked_threads(before) == []
-    assert sdk_singletons() == []
+RELAXED = RELAXED_LIVENESS
 
 
 def _noise_frames(shape, n=8, seed=0):

@@ -31,10 +31,15 @@ import gymnasium
 import numpy as np
 from gymnasium import spaces
 
-from tactilereflex_gym.contract import EFFORT_MAX, STROKE_MAX_M, GripperTactileContract
+from tactilereflex_gym.contract import (
+    EFFORT_MAX,
+    PIPER_JOINT_LIMITS_RAD,
+    STROKE_MAX_M,
+    GripperTactileContract,
+)
 from tactilereflex_gym.hardware.cameras import CameraSettings, TactilePair, make_frame_source
 from tactilereflex_gym.hardware.piper_link import PiperLink
-from tactilereflex_gym.hardware.units import PIPER_JOINT_LIMITS_RAD, clip_gripper, clip_joints
+from tactilereflex_gym.hardware.units import clip_gripper, clip_joints
 from tactilereflex_gym.hardware.watchdog import Fault, SafetyFault, SafetySupervisor, WatchdogConfig
 
 log = logging.getLogger(__name__)

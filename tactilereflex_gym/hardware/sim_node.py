@@ -21,8 +21,9 @@ from dataclasses import dataclass, field, replace
 import can
 import numpy as np
 
+from tactilereflex_gym.contract import PIPER_JOINT_LIMITS_RAD
 from tactilereflex_gym.hardware import protocol as P
-from tactilereflex_gym.hardware.units import PIPER_JOINT_LIMITS_RAD, joint_to_sdk, stroke_to_sdk
+from tactilereflex_gym.hardware.units import joint_to_sdk, stroke_to_sdk
 
 log = logging.getLogger(__name__)
 

@@ -15,15 +15,6 @@ STROKE_COUNTS_PER_M = 1_000_000  # 0.001 mm
 JOINT_COUNTS_PER_RAD = 180_000.0 / math.pi  # 0.001 deg
 EFFORT_SDK_MAX = 5000
 
-PIPER_JOINT_LIMITS_RAD = (
-    (-2.6179, 2.6179),
-    (0.0, 3.14),
-    (-2.967, 0.0),
-    (-1.745, 1.745),
-    (-1.22, 1.22),
-    (-2.09439, 2.09439),
-)
-"""Joint limits of the Piper (piper_sdk JointCtrl documentation), radians."""
 
 ERR_NONFINITE = "{what} contains NaN or inf ({value!r}); refusing to command it (the gripper holds instead)"
 

@@ -12,21 +12,15 @@ import math
 
 import numpy as np
 
+from tactilereflex_gym.contract import PIPER_JOINT_LIMITS_RAD
+
 # piper_sdk 0.6.2, C_PiperForwardKinematics(dh_is_offset=0x01); lengths converted mm -> m.
 DH_A = (0.0, 0.0, 0.28503, -0.02198, 0.0, 0.0)
 DH_ALPHA = (0.0, -math.pi / 2, 0.0, math.pi / 2, -math.pi / 2, math.pi / 2)
 DH_THETA = (0.0, -math.pi * 172.22 / 180, -102.78 / 180 * math.pi, 0.0, 0.0, 0.0)
 DH_D = (0.123, 0.0, 0.0, 0.25075, 0.0, 0.091)
 
-# piper_sdk's C_PiperParamManager joint limits (rad).
-JOINT_LIMITS = (
-    (-2.6179, 2.6179),
-    (0.0, 3.14),
-    (-2.967, 0.0),
-    (-1.745, 1.745),
-    (-1.22, 1.22),
-    (-2.09439, 2.09439),
-)
+JOINT_LIMITS = PIPER_JOINT_LIMITS_RAD
 JOINT_NAMES = tuple(f"joint{i}" for i in range(1, 7))
 ARM_ACTUATORS = tuple(f"act_joint{i}" for i in range(1, 7))
 
