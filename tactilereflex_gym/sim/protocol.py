@@ -20,6 +20,14 @@ import numpy as np
 PULL_RAMP_S = 0.8
 """Rise time of a downward pull (s): a hand tugging the cup gradually."""
 PRESS_RAMP_S = 0.3
+CALIB_PRESS_S = (3.5, 5.0)
+"""Duration range of a Phase 1 press (s): a person pressing on the cup and letting go holds for
+seconds (the paper's press-release), long enough for the controller's slow CoP reference
+(alpha_bg = 0.02 per frame at 12 Hz, time constant ~4 s) to follow the pressed load."""
+PERTURB_PRESS_S = (3.0, 4.0)
+"""Duration range of the Phase 2 press (s), same reasoning as CALIB_PRESS_S."""
+PERTURB_PUSH_GAP_S = 1.5
+"""Quiet time between the end of the Phase 2 press's release and the sideways push (s)."""
 
 
 @dataclass
@@ -130,11 +138,12 @@ def grasp_perturb_protocol(rng: np.random.Generator, scale: float, cup_height: f
     liftoff = 3.0 + j()
     pull_t = 5.0 + j()
     press_t = 7.5 + j()
-    push_t = 10.5 + j()
+    press_dur = rng.uniform(*PERTURB_PRESS_S)
+    push_t = press_t + press_dur + RELEASE_S + PERTURB_PUSH_GAP_S + j()
     events = [
         ForceEvent(pull_t, pull_t + rng.uniform(1.8, 2.4), (0.0, 0.0, -scale * rng.uniform(1.2, 2.0)),
                    (0.0, 0.0, 0.0), "pull", ramp=PULL_RAMP_S, hand=True),
-        _press(press_t, rng.uniform(1.0, 1.5), scale * rng.uniform(1.0, 2.0), cup_height, rng),
+        _press(press_t, press_dur, scale * rng.uniform(1.0, 2.0), cup_height, rng),
         ForceEvent(push_t, push_t + rng.uniform(0.8, 1.2),
                    (scale * rng.choice([-1.0, 1.0]) * rng.uniform(0.4, 0.8), 0.0, 0.0),
                    (0.0, 0.0, cup_height), "push", hand=True),
@@ -163,7 +172,7 @@ def calibration_protocol(
                                  (0.0, 0.0, cup_height), "push", hand=True))
         t += dur + rng.uniform(1.0, 1.5)
     for _ in range(n_press):
-        dur = rng.uniform(0.8, 1.2)
+        dur = rng.uniform(*CALIB_PRESS_S)
         events.append(_press(t, dur, rng.uniform(0.4, 1.0), cup_height, rng))
         t += dur + RELEASE_S + rng.uniform(1.0, 1.5)
     labels += _label_events(events)

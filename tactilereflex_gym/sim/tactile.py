@@ -269,6 +269,17 @@ class TactileSensorModel:
         img[rs, cs] += self._contact_layer(c, depth, ux, uy, side, croi) * self.vignette[rs, cs]
         return cv2.addWeighted(img, gain, noise, 1.0, 0.0, dtype=cv2.CV_8U)
 
+    def _brightness(self, depth: np.ndarray) -> np.ndarray:
+        """Brightness change of the pressed gel (grey levels) for local indentation ``depth`` (m):
+        linear at small depth, saturating at ``depth_saturation_grey`` (bounded reflective-layer
+        shading/occlusion), so the image's contact intensity grows sublinearly with load."""
+        p = self.params
+        lin = (p.depth_gain_grey_per_mm * 1e3) * depth
+        sat = p.depth_saturation_grey
+        if sat <= 0:
+            return lin
+        return (sat * -np.expm1(-lin / sat)).astype(np.float32)
+
     def _contact_layer(self, c: PadContact, depth: np.ndarray, ux: np.ndarray, uy: np.ndarray,
                        side: int, roi: tuple[int, int, int, int]) -> np.ndarray:
         """Depth brightness + shading + object texture imprint in ``roi`` (grey levels, before vignette)."""
@@ -277,7 +288,7 @@ class TactileSensorModel:
         gx_ = cv2.Sobel(depth, cv2.CV_32F, 1, 0, ksize=1, scale=half, borderType=cv2.BORDER_REPLICATE)
         gy_ = cv2.Sobel(depth, cv2.CV_32F, 0, 1, ksize=1, scale=half, borderType=cv2.BORDER_REPLICATE)
         light = (math.cos(p.light_angle_rad), math.sin(p.light_angle_rad))
-        overlay = (p.depth_gain_grey_per_mm * 1e3) * depth + p.shading_gain_grey * (gx_ * light[0] + gy_ * light[1])
+        overlay = self._brightness(depth) + p.shading_gain_grey * (gx_ * light[0] + gy_ * light[1])
         vis = np.clip(depth / p.texture_full_depth_m, 0.0, 1.0)
         # the imprint lives on the gel surface, so it is carried by the gel's shear too (this is what
         # moves the centre of pressure when the tangential load changes)

@@ -23,6 +23,7 @@ RANDOMIZED_FIELDS = (
     "pressure_tilt_m",
     "twist_compliance_rad_per_nm",
     "depth_gain_grey_per_mm",
+    "depth_saturation_grey",
     "shading_gain_grey",
     "texture_contrast_grey",
     "background_grey",
@@ -59,12 +60,15 @@ class TactileConfig:
     # --- gel mechanics ---
     indent_gain_m: float = 0.00025
     """Gel indentation at 1 N normal force, m: delta = indent_gain_m * Fn**indent_exponent."""
-    indent_exponent: float = 0.7
-    """Exponent of the force-indentation law (Hertz-like contact: < 1)."""
+    indent_exponent: float = 2.0 / 3.0
+    """Exponent of the force-indentation law: Hertz contact of a curved indenter on an elastic
+    layer, delta ~ F**(2/3) (so the contact radius a ~ sqrt(R delta) ~ F**(1/3))."""
     max_indent_m: float = 0.003
     """Indentation cap (gel thickness), m."""
     shear_compliance_m_per_n: float = 0.00015
-    """Elastic displacement of the gel surface per newton of tangential load, m/N."""
+    """Elastic displacement of the gel surface per newton of tangential load, m/N. Gel physics:
+    u = F_t * t / (G * A); with t = 3 mm (max_indent_m), G = 0.3 MPa (a Shore ~A15 silicone,
+    E ~ 0.9 MPa) and the simulated contact area A ~ 70 mm^2 of a 2.5 N hold this is 0.14 mm/N."""
     twist_compliance_rad_per_nm: float = 3.0
     """Elastic rotation of the gel surface per N*m of torque about the gel normal, rad/(N*m)."""
     shear_hysteresis_n: float = 0.06
@@ -76,10 +80,11 @@ class TactileConfig:
     shear_relaxation_s: float = 0.15
     """Viscoelastic time constant of the gel's shear: the displacement follows the (play-filtered)
     load with this first-order lag in simulated time, s (0 = instantaneous)."""
-    pressure_tilt_m: float = 0.0015
+    pressure_tilt_m: float = 0.003
     """Lever of the tangential load on the gel's pressure distribution, m: a tangential load F_t
-    tilts the pressure so that its centre moves by pressure_tilt_m * F_t / F_n along F_t (the gel's
-    effective height; this is what moves the centre of pressure when the held weight changes)."""
+    tilts the pressure so that its centre moves by pressure_tilt_m * F_t / F_n along F_t (moment
+    balance of a load applied at the gel surface and reacted at its base: the lever is the gel
+    thickness, 3 mm = max_indent_m; this moves the centre of pressure when the held weight changes)."""
     shear_spread_m: float = 0.003
     """Gaussian spread of the shear displacement field around the contact, m."""
 
@@ -98,8 +103,13 @@ class TactileConfig:
     """Radius of a marker dot, m."""
     marker_contrast_grey: float = -40.0
     """Brightness of a marker dot relative to the gel, grey levels (negative = dark)."""
-    depth_gain_grey_per_mm: float = 100.0
-    """Brightness increase per millimetre of local indentation, grey levels/mm."""
+    depth_gain_grey_per_mm: float = 300.0
+    """Brightness increase per millimetre of local indentation at small depth, grey levels/mm."""
+    depth_saturation_grey: float = 50.0
+    """Largest brightness change of the pressed gel, grey levels (0 = linear, no saturation).
+    The reflective layer's response to indentation is bounded: once the membrane conforms to the
+    object its shading and occlusion stop changing, so brightness = S * (1 - exp(-g * depth / S))
+    with g = depth_gain_grey_per_mm (slope g at small depth, asymptote S)."""
     shading_gain_grey: float = 20.0
     """Directional-light shading per unit surface slope, grey levels."""
     light_angle_rad: float = math.pi / 4
@@ -152,7 +162,7 @@ class TactileConfig:
                 bad(f"{name}={getattr(self, name)} must be > 0")
         for name in ("shear_compliance_m_per_n", "twist_compliance_rad_per_nm", "speckle_contrast_grey",
                      "shear_hysteresis_n", "twist_hysteresis_nm", "shear_relaxation_s", "pressure_tilt_m",
-                     "depth_gain_grey_per_mm", "shading_gain_grey", "texture_contrast_grey",
+                     "depth_gain_grey_per_mm", "depth_saturation_grey", "shading_gain_grey", "texture_contrast_grey",
                      "noise_std_grey", "gain_flicker_std", "jitter_std_m", "marker_spacing_m"):
             if getattr(self, name) < 0:
                 bad(f"{name}={getattr(self, name)} must be >= 0")
