@@ -23,6 +23,11 @@ from tactilereflex_gym.sim.piper_arm import JOINT_NAMES, arm_actuators_xml, arm_
 EFFORT_TO_FORCE = 1.0e-3
 """Grip force per Piper effort count (N/count): effort 1200 -> 1.2 N, 5000 -> 5.0 N per pad.
 Chosen so the paper's regime holds (docs/simulator.md, "effort-to-force constant")."""
+NOSLIP_ITERATIONS = 10
+"""Iterations of MuJoCo's noslip post-solver. Its soft contacts otherwise let a statically held cup
+creep down through the pads (~25 um/s soft, ~7 um/s hard at the Phase 1 hold) although the load is
+well inside the friction cone; a real gel sticks (its pre-slip compliance is in the tactile model).
+The creep biased the slow CoP reference by ~3 px and masked release dips (docs/calibration.md)."""
 PAD_Z = 0.115
 """Distance of the pad centres from the flange along the approach axis (m)."""
 PAD_THICK = 0.003
@@ -163,7 +168,7 @@ def target_xml(target_pos=None) -> str:
 def _assemble(arm: str, world_extra: str, support: str = "", n_extra_act: str = "") -> str:
     return f"""<mujoco model="tactilereflex_pour">
   <compiler angle="radian" autolimits="true"/>
-  <option timestep="{cv.TIMESTEP}" integrator="implicitfast" cone="elliptic" impratio="100"/>
+  <option timestep="{cv.TIMESTEP}" integrator="implicitfast" cone="elliptic" impratio="100" noslip_iterations="{NOSLIP_ITERATIONS}"/>
   <visual><global offwidth="640" offheight="480"/><quality shadowsize="1024"/></visual>
   <default><geom solref="0.004 1"/></default>
   <worldbody>
