@@ -215,16 +215,7 @@ class BCPolicy:
 
     def act(self, obs: dict, info: dict | None = None) -> np.ndarray:
         if self._features is None:
-            from gymnasium import spaces
-
-            env_space = spaces.Dict(
-                {
-                    "arm_qpos": spaces.Box(-np.inf, np.inf, (6,), np.float32),
-                    "gripper": spaces.Box(-np.inf, np.inf, (2,), np.float32),
-                    "tactile": spaces.Box(0, 255, np.asarray(obs["tactile"]).shape, np.uint8),
-                }
-            )
-            self._features = PolicyObservation(env_space, self.config.obs_mode, self.config.horizon_steps)
+            self._features = PolicyObservation.for_observation(obs, self.config.obs_mode, self.config.horizon_steps)
         feats = self._features(obs, info, self._step)
         vec = torch.from_numpy(_vector(feats)[None])
         tac = torch.from_numpy(np.asarray(feats["tactile"])[None]) if "tactile" in feats else None

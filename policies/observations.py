@@ -120,6 +120,19 @@ class PolicyObservation:
             sub["proxies"] = spaces.Box(-np.inf, np.inf, (len(PROXY_FEATURES),), np.float32)
         self.observation_space = spaces.Dict(sub)
 
+    @classmethod
+    def for_observation(cls, obs: dict, mode: str = "tactile", horizon: float = 240.0) -> PolicyObservation:
+        """A builder for deployed policies that see observations but not the env's space: only key
+        checks and the tactile shape matter there, so the joint bounds are left open."""
+        env_space = spaces.Dict(
+            {
+                "arm_qpos": spaces.Box(-np.inf, np.inf, (6,), np.float32),
+                "gripper": spaces.Box(-np.inf, np.inf, (2,), np.float32),
+                "tactile": spaces.Box(0, 255, np.asarray(obs["tactile"]).shape, np.uint8),
+            }
+        )
+        return cls(env_space, mode, horizon)
+
     def __call__(self, obs: Mapping[str, np.ndarray], info: Mapping[str, Any] | None, step: int) -> dict:
         g = np.asarray(obs["gripper"], dtype=np.float64)
         gripper = np.nan_to_num(np.array([g[0] / STROKE_MAX_M, g[1] / EFFORT_MAX]), nan=0.0)

@@ -115,17 +115,7 @@ class SB3Policy:
 
     def _builder(self, obs: dict) -> PolicyObservation:
         if self._features is None:
-            from gymnasium import spaces
-
-            # The feature builder needs the env's Dict space only for key checks and bounds.
-            env_space = spaces.Dict(
-                {
-                    "arm_qpos": spaces.Box(-np.inf, np.inf, (6,), np.float32),
-                    "gripper": spaces.Box(-np.inf, np.inf, (2,), np.float32),
-                    "tactile": spaces.Box(0, 255, np.asarray(obs["tactile"]).shape, np.uint8),
-                }
-            )
-            self._features = PolicyObservation(env_space, self.config.obs_mode, self.config.horizon_steps)
+            self._features = PolicyObservation.for_observation(obs, self.config.obs_mode, self.config.horizon_steps)
             expected = self.model.observation_space
             if self.config.obs_mode == "tactile" and "tactile" in expected.spaces:
                 want = expected["tactile"].shape

@@ -192,10 +192,11 @@ def test_cli_real_delegates_to_the_hardware_module(monkeypatch, tmp_path):
         return 0
 
     fake.run_real_calibration = run_real_calibration
+    fake.add_real_calibration_args = lambda parser: None
     monkeypatch.setitem(sys.modules, "tactilereflex_gym.hardware.real_calibration", fake)
     rc = cli_main(["calibrate", "--real", "--cup", "soft", "--out", str(tmp_path), "--can-channel", "can1",
                    "--cameras", "2", "3"])
-    assert rc == 0 and seen["can_channel"] == "can1" and seen["cameras"] == [2, 3]
+    assert rc == 0 and seen["can_channel"] == "can1" and seen["cameras"] == ["2", "3"]
 
 
 def test_theta_c_fallback_is_flagged_not_silent(recorded, tmp_path):

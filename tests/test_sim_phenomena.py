@@ -96,7 +96,7 @@ def test_6_press_release_shifts_load_on_pads():
     released = w.step(0.8)
     assert pressed["pad_tangential_force"].sum() > rest["pad_tangential_force"].sum() + 0.4
     assert released["pad_tangential_force"].sum() < pressed["pad_tangential_force"].sum() - 0.4
-    # the pressed cup creeps down the pads (image +y, along gravity) under the added load
+    # the contact point on the pads moves along gravity (image +y) under the added load
     assert pressed["pad_cop_m"][:, 1].mean() > rest["pad_cop_m"][:, 1].mean()
 
 

@@ -35,6 +35,7 @@ from tactilereflex_gym.reflex.calibration import (
     Derivation,
     NoiseFloor,
     calibrate_thresholds,
+    contiguous_runs,
     estimate_noise_floor,
     slip_events,
 )
@@ -431,26 +432,11 @@ def release_drops(rec: CalibrationRecording, plateau_frames: int = 3) -> np.ndar
     ``plateau_frames`` press frames before it (px; negative = centre of pressure moved up)."""
     out = []
     cop = rec.cop_y_mean
-    for a, b in _label_runs(rec, "release"):
+    for a, b in contiguous_runs(rec.event == "release", rec.episode):
         pre = cop[max(0, a - plateau_frames):a]
         if a > 0 and rec.event[a - 1] == "press" and np.isfinite(pre).any() and np.isfinite(cop[a:b]).any():
             out.append(float(np.nanmin(cop[a:b]) - np.nanmean(pre)))
     return np.asarray(out)
-
-
-def _label_runs(rec: CalibrationRecording, label: str) -> list[tuple[int, int]]:
-    flag = rec.event == label
-    runs, start = [], None
-    for i, f in enumerate(flag):
-        new_ep = i > 0 and rec.episode[i] != rec.episode[i - 1]
-        if start is not None and (not f or new_ep):
-            runs.append((start, i))
-            start = None
-        if f and start is None:
-            start = i
-    if start is not None:
-        runs.append((start, len(flag)))
-    return runs
 
 
 def _static_drop_noise(rec: CalibrationRecording, window: int, plateau_frames: int = 3) -> np.ndarray:
@@ -470,7 +456,7 @@ def theta_c_from_release_drops(rec: CalibrationRecording, placement: float = 0.1
     from the press plateau). For protocols whose presses are too short for the slow CoP reference
     (alpha_bg) to follow them; None when the drops do not clear the noise."""
     drops = release_drops(rec)
-    runs = [b - a for a, b in _label_runs(rec, "release")]
+    runs = [b - a for a, b in contiguous_runs(rec.event == "release", rec.episode)]
     if not drops.size or not runs:
         return None
     noise = _static_drop_noise(rec, int(np.median(runs)))
@@ -493,7 +479,7 @@ def theta_c_from_release_drops(rec: CalibrationRecording, placement: float = 0.1
 def liftoff_peaks(rec: CalibrationRecording) -> np.ndarray:
     """Peak in-contact S_y of each liftoff run, whatever its slip label (paper tab:cross_material)."""
     sy = np.where(rec.in_contact, rec.sy_raw, np.nan)
-    peaks = [float(np.nanmax(sy[a:b])) for a, b in _label_runs(rec, "liftoff") if np.isfinite(sy[a:b]).any()]
+    peaks = [float(np.nanmax(sy[a:b])) for a, b in contiguous_runs(rec.event == "liftoff", rec.episode) if np.isfinite(sy[a:b]).any()]
     return np.asarray(peaks)
 
 

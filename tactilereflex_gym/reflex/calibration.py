@@ -323,7 +323,7 @@ def percentile(values: np.ndarray, q: float, name: str = "value") -> float:
     return float(np.percentile(values, q))
 
 
-def _runs(flag: np.ndarray, episode: np.ndarray) -> list[tuple[int, int]]:
+def contiguous_runs(flag: np.ndarray, episode: np.ndarray) -> list[tuple[int, int]]:
     """[start, end) of the contiguous True runs of ``flag`` that do not cross an episode change."""
     runs = []
     start = None
@@ -357,7 +357,7 @@ def slip_events(rec: CalibrationRecording, peak_window: int = 1) -> list[tuple[i
     the run because S_y at frame t measures the motion between t-1 and t."""
     sy = _frame_sy_max(rec)
     out = []
-    for a, b in _runs(rec.slip_true, rec.episode):
+    for a, b in contiguous_runs(rec.slip_true, rec.episode):
         end = min(len(rec), b + peak_window)
         while end > b and rec.episode[end - 1] != rec.episode[a]:
             end -= 1
@@ -535,7 +535,7 @@ def calibrate_thresholds(
     samples["static_dcy"] = static_dcy
     dips = []
     n_release, n_loud = 0, 0
-    for a, b in _runs(rec.event == "release", rec.episode):
+    for a, b in contiguous_runs(rec.event == "release", rec.episode):
         n_release += 1
         end = b
         while end < len(rec) and rec.event[end] == "none" and rec.episode[end] == rec.episode[a]:
@@ -569,7 +569,7 @@ def calibrate_thresholds(
     # --- f_stop: weakest dual-contact onset during closing, above no-contact noise
     fn_min = rec.fn_raw.min(axis=1)
     onsets = []
-    for a, b in _runs(rec.event == "closing", rec.episode):
+    for a, b in contiguous_runs(rec.event == "closing", rec.episode):
         dual = np.flatnonzero(contact[a:b].all(axis=1))
         if dual.size:
             onsets.append(float(fn_min[a + dual[0]]))
