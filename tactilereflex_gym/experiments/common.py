@@ -113,6 +113,17 @@ class TrialResult:
         return {**head, **self.metrics, "wall_s": round(self.wall_s, 3), "error": self.error or ""}
 
 
+@dataclass
+class ExperimentResult:
+    """A finished run of an experiment: its folder, the trials, the markdown table, the files written."""
+
+    out: Path
+    results: list[TrialResult]
+    table: str
+    files: dict[str, Path] = field(default_factory=dict)
+    wall_s: float = 0.0
+
+
 TrialFn = Callable[[TrialSpec], TrialResult]
 
 

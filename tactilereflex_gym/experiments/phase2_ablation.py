@@ -11,7 +11,6 @@ import json
 import logging
 import time
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -21,18 +20,14 @@ from tactilereflex_gym.experiments import common, plots, report
 from tactilereflex_gym.experiments.common import TrialResult, TrialSpec
 from tactilereflex_gym.experiments.trial import (
     count_or_sum,
-    deform_threshold_mm,
-    env_control_hz,
-    env_timeline,
     ever,
     holding_mask,
     make_env,
     nanmax,
-    run_episode,
+    run_recorded_trial,
     sim_env_kwargs,
     wrap_env,
 )
-from tactilereflex_gym.experiments.video import VideoRecorder
 from tactilereflex_gym.reflex.params import ReflexParams
 
 logger = logging.getLogger(__name__)
@@ -41,10 +36,6 @@ ENV_ID = "TactileReflex/GraspPerturb-v0"
 CONFIGS = ("A", "B", "C", "D")
 DEFAULT_MAX_STEPS = 2000
 """Safety cap only: the env ends the episode at the end of its own perturbation timeline."""
-
-VIDEO_STRIDE = 2
-"""Every 2nd control step goes into the video (6 fps at 12 Hz): the software-GL scene render and
-the GIF encoding would otherwise cost about as much as the simulation itself."""
 
 ERR_CONFIG = "unknown ablation config(s) {bad}: choose from {choices}"
 
@@ -108,41 +99,16 @@ def run_ablation_trial(spec: TrialSpec) -> TrialResult:
     if spec.video_path:
         env_kwargs.setdefault("render_mode", "rgb_array")
     env = wrap_env(make_env(env_id, cup=spec.cup, **env_kwargs), spec.condition, params)
-    video = None
-    if spec.video_path:
-        video = VideoRecorder(spec.video_path, fps=env_control_hz(env), stride=int(spec.options.get("video_stride", VIDEO_STRIDE)),
-                              fmt=spec.options.get("video_format", "auto"))
-    t0 = time.perf_counter()
-    try:
-        series, last = run_episode(
-            env,
-            hold_policy(env, params),
-            seed=spec.seed,
-            max_steps=int(spec.options.get("max_steps", DEFAULT_MAX_STEPS)),
-            video=video,
-            caption=lambda r: f"config {spec.condition}  t={r['t']:.1f}s  effort={r['effort']:.0f}  "
-            f"set={r['permanent_set_mm']:.2f}mm",
-        )
-        timeline = env_timeline(env)
-        threshold = deform_threshold_mm(env)
-    finally:
-        env.close()
-    metrics = ablation_metrics(series, last)
-    metrics["deform_threshold_mm"] = threshold
-    if video is not None:
-        path = video.close()
-        metrics["video"] = str(path) if path else ""
-    return TrialResult(spec=spec, metrics=metrics, series=series, wall_s=time.perf_counter() - t0,
-                       timeline=timeline)
+    return run_recorded_trial(
+        spec, env, hold_policy(env, params),
+        max_steps=int(spec.options.get("max_steps", DEFAULT_MAX_STEPS)),
+        caption=lambda r: f"config {spec.condition}  t={r['t']:.1f}s  effort={r['effort']:.0f}  "
+        f"set={r['permanent_set_mm']:.2f}mm",
+        metrics=ablation_metrics,
+    )
 
 
-@dataclass
-class AblationResult:
-    out: Path
-    results: list[TrialResult]
-    table: str
-    files: dict[str, Path] = field(default_factory=dict)
-    wall_s: float = 0.0
+AblationResult = common.ExperimentResult
 
 
 def run_ablation(

@@ -17,7 +17,6 @@ import logging
 import math
 import time
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -28,20 +27,17 @@ from tactilereflex_gym.experiments.common import TrialResult, TrialSpec
 from tactilereflex_gym.experiments.episode import STATE_CODES, gated_slip
 from tactilereflex_gym.experiments.trial import (
     count_or_sum,
-    deform_threshold_mm,
     env_control_hz,
-    env_timeline,
     ever,
     first_time,
     holding_mask,
     make_env,
     nanmax,
     nanmin,
-    run_episode,
+    run_recorded_trial,
     sim_env_kwargs,
     wrap_env,
 )
-from tactilereflex_gym.experiments.video import VideoRecorder
 from tactilereflex_gym.reflex.params import ReflexParams
 
 logger = logging.getLogger(__name__)
@@ -53,10 +49,6 @@ HOLD_S = 2.0
 """Shared grasp-stabilisation time before the execution phase (paper Sec. IV-C)."""
 SETTLE_S = 1.0
 """Simulated time kept after the trajectory ends so that water still in flight is counted."""
-
-VIDEO_STRIDE = 2
-"""Every 2nd control step goes into the video (6 fps at 12 Hz): the software-GL scene render and
-the GIF encoding would otherwise cost about as much as the simulation itself."""
 
 ERR_CONDITION = "unknown pour condition(s) {bad}: choose from {choices}"
 ERR_VOLUME = "volumes must be positive numbers of ml, got {volumes!r}"
@@ -187,42 +179,16 @@ def run_pour_trial(spec: TrialSpec) -> TrialResult:
         raise ValueError(ERR_NO_TRAJECTORY.format(env=type(raw).__name__))
     hz = env_control_hz(env)
     policy, n_steps = demo_policy(raw.demo_trajectory(), hz)
-    max_steps = int(spec.options.get("max_steps", n_steps + int(SETTLE_S * hz)))
-    video = None
-    if spec.video_path:
-        video = VideoRecorder(spec.video_path, fps=hz, stride=int(spec.options.get("video_stride", VIDEO_STRIDE)),
-                              fmt=spec.options.get("video_format", "auto"))
-    t0 = time.perf_counter()
-    try:
-        series, last = run_episode(
-            env,
-            policy,
-            seed=spec.seed,
-            max_steps=max_steps,
-            video=video,
-            caption=lambda r: f"{spec.condition} {spec.volume_ml:g}ml  t={r['t']:.1f}s  effort={r['effort']:.0f}  "
-            f"drift={r['drift_angle_deg']:.1f}deg  poured={r['water_poured_ml']:.0f}ml",
-        )
-        timeline = env_timeline(env)
-        threshold = deform_threshold_mm(env)
-    finally:
-        env.close()
-    metrics = pour_metrics(series, last, params, hold_s=hold_s)
-    metrics["deform_threshold_mm"] = threshold
-    if video is not None:
-        path = video.close()
-        metrics["video"] = str(path) if path else ""
-    return TrialResult(spec=spec, metrics=metrics, series=series, wall_s=time.perf_counter() - t0,
-                       timeline=timeline)
+    return run_recorded_trial(
+        spec, env, policy,
+        max_steps=int(spec.options.get("max_steps", n_steps + int(SETTLE_S * hz))),
+        caption=lambda r: f"{spec.condition} {spec.volume_ml:g}ml  t={r['t']:.1f}s  effort={r['effort']:.0f}  "
+        f"drift={r['drift_angle_deg']:.1f}deg  poured={r['water_poured_ml']:.0f}ml",
+        metrics=lambda series, last: pour_metrics(series, last, params, hold_s=hold_s),
+    )
 
 
-@dataclass
-class PourResult:
-    out: Path
-    results: list[TrialResult]
-    table: str
-    files: dict[str, Path] = field(default_factory=dict)
-    wall_s: float = 0.0
+PourResult = common.ExperimentResult
 
 
 def run_pour(

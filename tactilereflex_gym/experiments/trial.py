@@ -183,6 +183,46 @@ def run_episode(
     return rec.arrays(), dict(info)
 
 
+VIDEO_STRIDE = 2
+"""Every 2nd control step goes into the video (6 fps at 12 Hz): the software-GL scene render and
+the GIF encoding would otherwise cost about as much as the simulation itself."""
+
+
+def run_recorded_trial(
+    spec,
+    env,
+    policy: Policy,
+    max_steps: int,
+    caption: Callable[[Mapping[str, float]], str],
+    metrics: Callable[[dict[str, np.ndarray], dict[str, Any]], dict[str, Any]],
+):
+    """Run one trial of ``spec`` on an already wrapped ``env`` (closed afterwards): the episode,
+    the optional video, the metrics, the timeline. Shared by the Phase 2 and Phase 3 runners."""
+    import time
+
+    from tactilereflex_gym.experiments.common import TrialResult
+
+    video = None
+    if spec.video_path:
+        video = VideoRecorder(spec.video_path, fps=env_control_hz(env),
+                              stride=int(spec.options.get("video_stride", VIDEO_STRIDE)),
+                              fmt=spec.options.get("video_format", "auto"))
+    t0 = time.perf_counter()
+    try:
+        series, last = run_episode(env, policy, seed=spec.seed, max_steps=max_steps, video=video, caption=caption)
+        timeline = env_timeline(env)
+        threshold = deform_threshold_mm(env)
+    finally:
+        env.close()
+    result = metrics(series, last)
+    result["deform_threshold_mm"] = threshold
+    if video is not None:
+        path = video.close()
+        result["video"] = str(path) if path else ""
+    return TrialResult(spec=spec, metrics=result, series=series, wall_s=time.perf_counter() - t0,
+                       timeline=timeline)
+
+
 def env_control_hz(env, default: float = 12.0) -> float:
     """The env's control rate: ``control_hz`` or ``1 / control_dt`` of the unwrapped env."""
     raw = env.unwrapped
