@@ -13,7 +13,7 @@ from tactilereflex_gym.hardware.watchdog import WatchdogConfig
 
 _counter = itertools.count()
 CHANNEL_PREFIX = "trtest"
-RELAXED_LIVENESS = WatchdogConfig(stale_s=1.0, camera_stale_s=1.0, camera_frozen_s=1.0)
+RELAXED_LIVENESS = WatchdogConfig(stale_s=1.0, camera_stale_s=1.0, camera_frozen_s=1.0, frozen_feedback_s=1.0)
 """Liveness limits for tests whose subject is not timing: a starved thread on a loaded 2-core CI
 machine must not end the episode early (every other check stays as in production)."""
 
