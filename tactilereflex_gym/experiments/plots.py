@@ -109,13 +109,7 @@ def ablation_figure(
     axes[2, 0].legend(loc="upper right", fontsize=7)
     if deform_threshold_mm is not None and np.isfinite(deform_threshold_mm):
         axes[3, 0].legend(loc="upper left", fontsize=7)
-    if title:
-        fig.suptitle(title)
-    fig.tight_layout()
-    path = Path(path)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(plt, fig, path, title)
 
 
 def pour_figure(
@@ -148,6 +142,10 @@ def pour_figure(
     axes[0, 0].set_ylabel("cup drift in grip (°)")
     axes[1, 0].set_ylabel("effort sent (counts)")
     axes[2, 0].set_ylabel("water poured (ml)")
+    return _save(plt, fig, path, title)
+
+
+def _save(plt, fig, path: str | Path, title: str) -> Path:
     if title:
         fig.suptitle(title)
     fig.tight_layout()
