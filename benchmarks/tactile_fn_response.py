@@ -1,6 +1,7 @@
 """F_n proxy of a grasped static hold vs grip effort (the tactile model's normal response).
 
     MUJOCO_GL=egl .venv/bin/python benchmarks/tactile_fn_response.py [--cup soft] [--efforts 1200 2500 5000]
+        [--resolution 160x120 --params tactilereflex_gym/data/calibrated_soft_160x120.json]
 
 Per effort: ``grasped_hold`` (45 ml, support removed, 0.5 s settle), then the median over 6 frames
 at 12 Hz of max(F_n_raw L, R) with the shipped calibration's tau / n_min / gamma. Compare
@@ -24,10 +25,10 @@ FRAMES = 6
 CONTROL_DT = 1 / 12
 
 
-def fn_at(cup: str, effort: float, params: ReflexParams) -> tuple[float, float, int]:
+def fn_at(cup: str, effort: float, params: ReflexParams, size: tuple[int, int] = (640, 480)) -> tuple[float, float, int]:
     """(pad normal force N, median F_n proxy, contact cells of the left pad)."""
     w = grasped_hold(cup, 45.0, effort=effort, settle_s=0.5)
-    sensor = TactileSensorModel(w.model, TactileConfig())
+    sensor = TactileSensorModel(w.model, TactileConfig(width=size[0], height=size[1]))
     sensor.reset(np.random.default_rng(0))
     empty = mujoco.MjData(w.model)       # the open-gripper reference: nothing in contact
     mujoco.mj_forward(w.model, empty)
@@ -46,12 +47,15 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cup", default="soft", choices=("soft", "hard"))
     ap.add_argument("--efforts", type=float, nargs="+", default=[1200.0, 2500.0, 5000.0])
+    ap.add_argument("--resolution", default="640x480", help="tactile image WxH")
+    ap.add_argument("--params", default=None, help="calibrated parameters (default: the shipped 640x480 file)")
     args = ap.parse_args()
-    path = resources.files("tactilereflex_gym") / "data" / f"calibrated_{args.cup}.json"
+    size = tuple(int(v) for v in args.resolution.lower().split("x"))
+    path = args.params or resources.files("tactilereflex_gym") / "data" / f"calibrated_{args.cup}.json"
     params = ReflexParams.load(str(path))
-    print(f"{args.cup} cup, shipped f_lim = {params.f_lim:.1f}")
+    print(f"{args.cup} cup, {size[0]}x{size[1]}, f_lim = {params.f_lim:.1f} ({path})")
     for e in args.efforts:
-        fn, proxy, cells = fn_at(args.cup, e, params)
+        fn, proxy, cells = fn_at(args.cup, e, params, size)
         print(f"effort {e:6.0f}: pad force {fn:.2f} N  F_n {proxy:6.1f}  F_n/f_lim {proxy / params.f_lim:.2f}"
               f"  contact cells {cells}")
 

@@ -51,6 +51,9 @@ def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     p.add_argument("--n-steps", type=int, default=256, help="PPO rollout length per env")
     p.add_argument("--batch-size", type=int, default=64)
     p.add_argument("--learning-rate", type=float, default=3e-4)
+    p.add_argument("--log-std-init", type=float, default=-2.5,
+                   help="initial log std of the Gaussian policy (SB3's default is 0): residual actions start "
+                        "near the demonstration, and std 1 on the arm residual shakes the cup out of the grasp")
     p.add_argument("--buffer-size", type=int, default=50_000, help="SAC replay size (images are big)")
     p.add_argument("--eval-freq", type=int, default=5_000, help="total env steps between evaluations")
     p.add_argument("--eval-episodes", type=int, default=5)
@@ -107,7 +110,8 @@ class WallClockBudget(BaseCallback):
 def _make_model(args: argparse.Namespace, venv, tb: str | None):
     from stable_baselines3 import PPO, SAC
 
-    common = dict(seed=args.seed, verbose=0, tensorboard_log=tb, device="cpu", learning_rate=args.learning_rate)
+    common = dict(seed=args.seed, verbose=0, tensorboard_log=tb, device="cpu", learning_rate=args.learning_rate,
+                  policy_kwargs={"log_std_init": args.log_std_init})
     if args.algo == "ppo":
         return PPO(
             "MultiInputPolicy",

@@ -13,6 +13,7 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -198,10 +199,14 @@ class TrajectoryPolicy:
     """
 
     def __init__(
-        self, trajectory: JointTrajectory | str | Path, control_hz: float = 12.0, speed: float = 1.0
+        self, trajectory: JointTrajectory | str | Path | Mapping, control_hz: float = 12.0, speed: float = 1.0
     ) -> None:
-        if not isinstance(trajectory, JointTrajectory):
+        if isinstance(trajectory, (str, Path)):
             trajectory = JointTrajectory.load(trajectory)
+        elif not isinstance(trajectory, JointTrajectory):
+            from .demos_source import as_joint_trajectory  # (imports this module)
+
+            trajectory = as_joint_trajectory(trajectory)  # e.g. the dict of PourEnv.demo_trajectory()
         if not (isinstance(speed, (int, float)) and np.isfinite(speed) and speed > 0):
             raise ValueError(ERR_SPEED.format(speed=speed))
         if not (isinstance(control_hz, (int, float)) and np.isfinite(control_hz) and control_hz > 0):

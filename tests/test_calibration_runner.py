@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import sys
 import types
+import warnings
 
 import gymnasium
 import mujoco
@@ -18,6 +19,7 @@ from tactilereflex_gym.cli import main as cli_main
 from tactilereflex_gym.experiments import phase1_calibration as ph1
 from tactilereflex_gym.reflex import ReflexParams
 from tactilereflex_gym.reflex.calibration import CalibrationRecording
+from tactilereflex_gym.reflex.proxies import RESOLUTION_NOTE, WARN_RESOLUTION, TactileProxies
 from tactilereflex_gym.sim.tactile import TactileConfig, TactileSensorModel
 from tactilereflex_gym.sim.tactile_testscene import build_test_scene
 
@@ -154,6 +156,23 @@ def test_calibrate_and_write_produces_loadable_params_and_paper_comparison(recor
     assert "| theta_s |" in text and "0.112" in text  # paper's soft noise P95 next to ours
     assert "held-out" in paths["markdown"].read_text()
     assert result.heldout.n_events + result.insample.n_events > 0
+    # the pixel thresholds say which frame size they hold for, and the recording keeps it
+    h, w = recording.frame_shape
+    assert loaded.notes[RESOLUTION_NOTE] == [w, h]
+    assert CalibrationRecording.load(paths["recording"]).frame_shape == (h, w)
+
+
+def test_params_calibrated_at_another_resolution_warn(recorded):
+    _, _, params = recorded
+    frame = np.full((60, 80), 120, np.uint8)
+    px = TactileProxies(params.replace(notes={RESOLUTION_NOTE: [160, 120]}, parallel_sensors=False))
+    with pytest.warns(UserWarning) as caught:
+        px.set_reference(frame, frame)
+    assert str(caught[0].message) == WARN_RESOLUTION.format(w=80, h=60, cw=160, ch=120)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        px.set_reference(frame, frame)  # once per parameter set, not every episode
+        TactileProxies(params.replace(notes={RESOLUTION_NOTE: [80, 60]})).set_reference(frame, frame)
 
 
 def test_separation_rows_group_slips_by_source(recorded):

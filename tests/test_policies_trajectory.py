@@ -114,3 +114,14 @@ def test_bad_speed_file_and_empty_recording(tmp_path):
         JointTrajectory.load(bad)
     with pytest.raises(ValueError, match=re.escape(ERR_RECORD_EMPTY)):
         TrajectoryRecorder().to_trajectory()
+
+
+def test_policy_accepts_the_env_demo_dict():
+    # PourEnv.demo_trajectory() returns a plain dict (t, q, stroke, effort, ...): the README/docs
+    # example passes it straight to TrajectoryPolicy.
+    ref = _traj()
+    demo = {"t": ref.t, "q": ref.q, "stroke": ref.stroke, "effort": ref.effort, "phase": np.array(["a"] * 3)}
+    a, b = TrajectoryPolicy(demo, control_hz=2.0), TrajectoryPolicy(ref, control_hz=2.0)
+    obs = {}
+    for _ in range(a.n_steps):
+        np.testing.assert_allclose(a.act(obs), b.act(obs))

@@ -268,3 +268,20 @@ def test_calibrated_controller_on_a_synthetic_protocol():
     assert {"liftoff", "push"} <= fired["slip"] and "static" not in fired["slip"]
     assert "press" in fired["protect"] and "static" not in fired["protect"]
     assert fired["release"] and "static" not in fired["release"]
+
+
+def test_protect_overrides_a_nominal_effort_above_e_init():
+    # A policy asking for a crushing grip: R1 goes below its nominal effort (down to e_init) while
+    # F_n is over the limit, and nothing but R2 raises the effort again afterwards.
+    c = ReflexController(P)
+    nominal = P.e_init + 5 * P.de_prot
+    assert c.step(reading(), 0.05, nominal_effort=nominal).effort == nominal
+    over = reading(sensor(fn=P.f_lim * 2))
+    efforts = [c.step(over, 0.05).effort for _ in range(8)]
+    assert efforts[0] == nominal - P.de_prot and efforts[-1] == P.e_init
+    assert c.step(reading(), 0.05).effort == P.e_init  # quiet: stays low (no squeeze without slip)
+    assert c.step(reading(sensor(sy=1.0)), 0.05).effort == P.e_init + P.de_slip
+    dcy = P.theta_c * 2  # a load decrease: release never lowers below the effort R1 left either
+    for _ in range(3):
+        cmd = c.step(reading(sensor(cy=200 + dcy), sensor(cy=200 + dcy)), 0.05)
+    assert cmd.effort == P.e_init + P.de_slip

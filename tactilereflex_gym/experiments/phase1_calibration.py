@@ -170,7 +170,8 @@ class ProtocolRecorder:
         if not self._readings:
             raise ValueError(ERR_EMPTY)
         return CalibrationRecording.from_readings(
-            self._readings, self._events, self._slip, self.params, episode=self._episode, noise=self.noise
+            self._readings, self._events, self._slip, self.params, episode=self._episode, noise=self.noise,
+            frame_shape=self._reference[0].shape[:2],
         )
 
     def close(self) -> None:

@@ -39,7 +39,7 @@ import numpy as np
 
 from tactilereflex_gym.reflex.frames import check_frame
 from tactilereflex_gym.reflex.params import ReflexParams
-from tactilereflex_gym.reflex.proxies import ProxyReading, _Sensor
+from tactilereflex_gym.reflex.proxies import RESOLUTION_NOTE, ProxyReading, _Sensor
 
 ERR_NO_NOISE_FRAMES = "estimate_noise_floor needs at least one no-contact frame, got none"
 ERR_NOISE_SHAPE = "noise frame {index} has shape {shape} but the reference has {ref}: record both at one resolution"
@@ -176,6 +176,8 @@ class CalibrationRecording:
     """Episode id per frame (CoP tracking restarts at each change); zeros when None."""
     noise: list[NoiseFloor] = field(default_factory=list)
     """The noise floor estimates (one per sensor) the recording was made with, for the report."""
+    frame_shape: tuple[int, int] | None = None
+    """(height, width) of the tactile frames: the pixel thresholds hold at this size only."""
 
     def __post_init__(self) -> None:
         self.fn_raw = np.asarray(self.fn_raw, float)
@@ -212,6 +214,7 @@ class CalibrationRecording:
         params: ReflexParams,
         episode: Iterable[int] | None = None,
         noise: list[NoiseFloor] | None = None,
+        frame_shape: tuple[int, int] | None = None,
     ) -> CalibrationRecording:
         """Build from the ProxyReadings of a run (``params`` = those the proxies ran with)."""
         rs = list(readings)
@@ -227,6 +230,7 @@ class CalibrationRecording:
             flow_backend=params.flow_backend,
             episode=None if episode is None else list(episode),
             noise=list(noise or []),
+            frame_shape=None if frame_shape is None else (int(frame_shape[0]), int(frame_shape[1])),
         )
 
     def save(self, path: str | Path) -> Path:
@@ -235,6 +239,8 @@ class CalibrationRecording:
         path.parent.mkdir(parents=True, exist_ok=True)
         extra = {f"noise{i}_{k}": np.asarray(getattr(nf, k)) for i, nf in enumerate(self.noise)
                  for k in ("tau", "n_min", "percentile", "n_frames", "n_pixels", "max_noise_support", "histogram")}
+        if self.frame_shape is not None:
+            extra["frame_shape"] = np.asarray(self.frame_shape, np.int64)
         np.savez_compressed(
             path, fn_raw=self.fn_raw, sy_raw=self.sy_raw, support=self.support, cop_y_mean=self.cop_y_mean,
             event=self.event.astype("U"), slip_true=self.slip_true, episode=self.episode,
@@ -258,6 +264,7 @@ class CalibrationRecording:
                 fn_raw=z["fn_raw"], sy_raw=z["sy_raw"], support=z["support"], cop_y_mean=z["cop_y_mean"],
                 event=z["event"], slip_true=z["slip_true"], episode=z["episode"], tau=float(z["meta"][0]),
                 n_min=int(z["meta"][1]), flow_backend=str(z["flow_backend"]), noise=noise,
+                frame_shape=tuple(int(v) for v in z["frame_shape"]) if "frame_shape" in z else None,
             )
 
 
@@ -604,5 +611,7 @@ def calibrate_thresholds(
         source=f"noise-statistics calibration ({len(rec)} frames, backend {rec.flow_backend})",
         notes={"calibration": {k: {"value": d.value, "rule": d.rule, "derived": d.derived} for k, d in der.items()}},
     )
+    if rec.frame_shape is not None:
+        params.notes[RESOLUTION_NOTE] = [rec.frame_shape[1], rec.frame_shape[0]]
     return CalibrationResult(params=params, derivations=der, heldout=heldout, insample=insample, samples=samples,
                              noise=list(rec.noise))

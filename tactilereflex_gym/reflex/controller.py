@@ -3,7 +3,9 @@
 In HOLDING, per cycle: background CoP tracking; R2 anti-slip (raw S_y per sensor, contact gate)
 or else R3 weight-adaptive release (dual contact, CoP reference initialised, quiet EMA shear,
 dC_y < theta_c); then R1 force-protect (EMA max F_n > F_lim), which can override both.
-Effort is clamped to [e_init, e_max], stroke to [p_min, p_hold].
+Effort is clamped to [e_floor, e_max] (e_floor: e_init, or the policy's nominal effort at grasp
+start), stroke to [p_min, p_hold]; force-protect alone may go below a nominal effort above e_init,
+down to e_init, so a policy that asks for too hard a grip is still overridden.
 
 Fails closed: an invalid reading (None: dead link; implausible frames; non-finite values) or a
 non-finite measured stroke never tightens the grip; the last command is held and
@@ -68,7 +70,8 @@ class ReflexCommand:
     reading: ProxyReading | None = None
     fault: str | None = None
     e_floor: float | None = None
-    """Effort floor of this grasp (e_init, or the nominal effort given at grasp start)."""
+    """Effort floor of this grasp (e_init, or the nominal effort given at grasp start); only
+    force-protect goes below it (down to e_init)."""
 
     def to_dict(self) -> dict[str, Any]:
         """Flat JSON-able dict for logs (proxy values prefixed as in ``ProxyReading.to_dict``)."""
@@ -217,6 +220,8 @@ class ReflexController:
                 dcy = cy - self.cop_ref
         slip = (lt.in_contact and lt.sy_raw >= p.theta_s, rt.in_contact and rt.sy_raw >= p.theta_s)
         e, pos = self.effort, self.position
+        # R1 may have taken the effort below a nominal effort above e_init: only R2 raises it again
+        floor = min(self.e_floor, e)
         fired: list[str] = []
         if (slip[0] or slip[1]) and "slip" in self.channels:
             e = min(e + p.de_slip, p.e_max)
@@ -231,15 +236,18 @@ class ReflexController:
             and reading.sy_ema_max < p.theta_q
             and dcy < p.theta_c
         ):
-            e = max(e - p.de_rel, self.e_floor)
+            e = max(e - p.de_rel, floor)
             pos = min(pos + p.dp_rel, self.p_hold)
             assert cy is not None and self.cop_ref is not None
             self.cop_ref = (1 - p.alpha_rel) * self.cop_ref + p.alpha_rel * cy
             fired.append("release")
         if "protect" in self.channels and reading.fn_ema_max > p.f_lim:
-            e = max(e - p.de_prot, self.e_floor)
+            # a policy's nominal effort above e_init is an intent, not a licence to crush: R1 may go
+            # below it, down to e_init (the paper's floor), while F_n stays over the limit
+            floor = min(floor, p.e_init)
+            e = max(e - p.de_prot, floor)
             pos = min(pos + p.dp_prot, self.p_hold)
             fired.append("protect")
-        self.effort = min(max(e, self.e_floor), p.e_max)
+        self.effort = min(max(e, floor), p.e_max)
         self.position = min(max(pos, p.p_min), self.p_hold)
         return self._cmd(fired=fired, slip=slip, dcy=dcy, reading=reading)

@@ -219,7 +219,9 @@ class ReflexParams:
         }
         if name not in table:
             raise ValueError(ERR_UNKNOWN_PRESET.format(name=name, choices=sorted(table)))
-        return cls(gamma=1.5, alpha=0.3, source=f"paper Table V ({name})", **table[name])
+        # the paper's pixel thresholds are for its 640x480 MC-Tac frames
+        return cls(gamma=1.5, alpha=0.3, source=f"paper Table V ({name})", notes={"tactile_resolution": [640, 480]},
+                   **table[name])
 
     def replace(self, **changes: Any) -> ReflexParams:
         """A validated copy with ``changes`` applied."""

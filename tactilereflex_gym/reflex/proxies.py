@@ -10,6 +10,7 @@ over sensors, and the mean C_y of both sensors only with dual contact (eq. 4b).
 from __future__ import annotations
 
 import math
+import warnings
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass
 from typing import Any
@@ -21,6 +22,14 @@ from tactilereflex_gym.reflex.flow import make_backend
 from tactilereflex_gym.reflex.frames import ERR_REF_MISMATCH, check_pair
 from tactilereflex_gym.reflex.params import ReflexParams
 
+RESOLUTION_NOTE = "tactile_resolution"
+"""``ReflexParams.notes`` key: [width, height] of the frames the thresholds were calibrated on."""
+
+WARN_RESOLUTION = (
+    "tactile frames are {w}x{h} but these reflex parameters were calibrated on {cw}x{ch} frames: the "
+    "pixel thresholds (theta_s, theta_c, n_min) do not transfer; calibrate at {w}x{h} "
+    "(tactilereflex calibrate --resolution {w}x{h}) or render {cw}x{ch} frames"
+)
 ERR_NO_REFERENCE = (
     "TactileProxies.update() called before a no-contact reference exists: call "
     "set_reference(left, right) with frames of the open gripper first"
@@ -208,6 +217,7 @@ class TactileProxies:
         self._sensors = (_Sensor(self.params), _Sensor(self.params))
         # one worker: the right sensor runs there while the calling thread does the left one
         self._pool = ThreadPoolExecutor(max_workers=1) if self.params.parallel_sensors else None
+        self._warned_for: list | None = None
         self._shape: tuple[int, int] | None = None
         self.last_masks: tuple[np.ndarray, np.ndarray] | None = None
         """Contact masks of the last update (uint8, 255 = support), for display and calibration."""
@@ -230,6 +240,13 @@ class TactileProxies:
     def set_reference(self, left: np.ndarray, right: np.ndarray) -> None:
         """Take the no-contact reference I_ref from one frame of each sensor (open gripper)."""
         lf, rf = check_pair(left, right)
+        calibrated = self.params.notes.get(RESOLUTION_NOTE)
+        if calibrated and tuple(calibrated) != (lf.shape[1], lf.shape[0]) and calibrated != self._warned_for:
+            # theta_s, theta_c and n_min are in pixels of the calibration frames: at another size
+            # slip and release fire at the wrong speeds (and F_n's contact gate changes)
+            warnings.warn(WARN_RESOLUTION.format(w=lf.shape[1], h=lf.shape[0], cw=calibrated[0], ch=calibrated[1]),
+                          stacklevel=2)
+            self._warned_for = calibrated
         for s, f in zip(self._sensors, (lf, rf), strict=True):
             s.set_reference(f)
             s.reset()
