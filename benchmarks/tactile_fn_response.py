@@ -25,9 +25,10 @@ FRAMES = 6
 CONTROL_DT = 1 / 12
 
 
-def fn_at(cup: str, effort: float, params: ReflexParams, size: tuple[int, int] = (640, 480)) -> tuple[float, float, int]:
+def fn_at(cup: str, effort: float, params: ReflexParams, size: tuple[int, int] = (640, 480),
+          offset=(0.0, 0.0, 0.0)) -> tuple[float, float, int]:
     """(pad normal force N, median F_n proxy, contact cells of the left pad)."""
-    w = grasped_hold(cup, 45.0, effort=effort, settle_s=0.5)
+    w = grasped_hold(cup, 45.0, effort=effort, settle_s=0.5, grasp_offset=offset)
     sensor = TactileSensorModel(w.model, TactileConfig(width=size[0], height=size[1]))
     sensor.reset(np.random.default_rng(0))
     empty = mujoco.MjData(w.model)       # the open-gripper reference: nothing in contact
@@ -48,6 +49,8 @@ def main() -> None:
     ap.add_argument("--cup", default="soft", choices=("soft", "hard"))
     ap.add_argument("--efforts", type=float, nargs="+", default=[1200.0, 2500.0, 5000.0])
     ap.add_argument("--resolution", default="640x480", help="tactile image WxH")
+    ap.add_argument("--grasp-offset-mm", type=float, nargs=3, default=(0.0, 0.0, 0.0), metavar=("X", "Y", "Z"),
+                    help="cup placed off the gripper centre (SimWorld grasp_offset, mm)")
     ap.add_argument("--params", default=None, help="calibrated parameters (default: the shipped 640x480 file)")
     args = ap.parse_args()
     size = tuple(int(v) for v in args.resolution.lower().split("x"))
@@ -55,7 +58,7 @@ def main() -> None:
     params = ReflexParams.load(str(path))
     print(f"{args.cup} cup, {size[0]}x{size[1]}, f_lim = {params.f_lim:.1f} ({path})")
     for e in args.efforts:
-        fn, proxy, cells = fn_at(args.cup, e, params, size)
+        fn, proxy, cells = fn_at(args.cup, e, params, size, tuple(v / 1000 for v in args.grasp_offset_mm))
         print(f"effort {e:6.0f}: pad force {fn:.2f} N  F_n {proxy:6.1f}  F_n/f_lim {proxy / params.f_lim:.2f}"
               f"  contact cells {cells}")
 

@@ -32,6 +32,9 @@ _INT_FIELDS = (
 ERR_FILE_FORMAT = "cannot read reflex parameters from {path}: {reason}"
 
 
+RESOLUTION_NOTE = "tactile_resolution"
+"""``ReflexParams.notes`` key: [width, height] of the frames the pixel thresholds were calibrated on."""
+
 @dataclass
 class ReflexParams:
     """All tunable and calibrated quantities of the reflex.
@@ -220,7 +223,7 @@ class ReflexParams:
         if name not in table:
             raise ValueError(ERR_UNKNOWN_PRESET.format(name=name, choices=sorted(table)))
         # the paper's pixel thresholds are for its 640x480 MC-Tac frames
-        return cls(gamma=1.5, alpha=0.3, source=f"paper Table V ({name})", notes={"tactile_resolution": [640, 480]},
+        return cls(gamma=1.5, alpha=0.3, source=f"paper Table V ({name})", notes={RESOLUTION_NOTE: [640, 480]},
                    **table[name])
 
     def replace(self, **changes: Any) -> ReflexParams:

@@ -20,10 +20,7 @@ import numpy as np
 
 from tactilereflex_gym.reflex.flow import make_backend
 from tactilereflex_gym.reflex.frames import ERR_REF_MISMATCH, check_pair
-from tactilereflex_gym.reflex.params import ReflexParams
-
-RESOLUTION_NOTE = "tactile_resolution"
-"""``ReflexParams.notes`` key: [width, height] of the frames the thresholds were calibrated on."""
+from tactilereflex_gym.reflex.params import RESOLUTION_NOTE, ReflexParams
 
 WARN_RESOLUTION = (
     "tactile frames are {w}x{h} but these reflex parameters were calibrated on {cw}x{ch} frames: the "

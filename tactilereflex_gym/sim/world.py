@@ -445,10 +445,12 @@ def grasped_hold(
     effort: float = 1200.0,
     remove_support: bool = True,
     settle_s: float = 1.0,
+    grasp_offset=(0.0, 0.0, 0.0),
 ) -> SimWorld:
     """A world with the cup statically held: close at ``effort`` until the pads stop, hold the
-    measured stroke (as the reflex does), then (optionally) lower the support block away."""
-    w = SimWorld(cup, volume_ml)
+    measured stroke (as the reflex does), then (optionally) lower the support block away.
+    ``grasp_offset`` (m) places the cup off the gripper centre as in ``SimWorld``."""
+    w = SimWorld(cup, volume_ml, grasp_offset)
     outer = 2 * (w.spec.radius + scene.WALL_THICK)
     w.set_gripper(max(outer - 0.01, 0.0), effort)
     w.step(0.6)
