@@ -53,13 +53,31 @@ def episode_variation(cfg: LearningEnvConfig, cups, volume_range, target_angle_d
     return vary
 
 
+def _towards_target(env, n: int) -> np.ndarray:
+    """Weight (0-1) per demo sample of the turn towards the target: 0 while grasping and lifting,
+    rising over the carry, 1 while tilting and pouring, back to 0 over the return."""
+    demo = env.unwrapped.demo_trajectory()
+    phase = np.asarray(demo.get("phase", []) if isinstance(demo, dict) else [], dtype=str)
+    if phase.size != n:
+        return np.ones(n)  # a demo without phase labels: turn all of it (as a stub env does)
+    w = np.zeros(n)
+    for name, lo, hi in (("carry", 0.0, 1.0), ("tilt", 1.0, 1.0), ("pour", 1.0, 1.0), ("return", 1.0, 0.0)):
+        idx = np.flatnonzero(phase == name)
+        if idx.size:
+            x = np.linspace(0.0, 1.0, idx.size)
+            w[idx] = lo + (hi - lo) * (3 * x**2 - 2 * x**3)  # smoothstep
+    return w
+
+
 def replay_demonstrator(speed_range: tuple[float, float], nominal_angle: float):
     """TrajectoryPolicy on the env's demo at a random speed, base joint turned towards the target."""
 
     def make(env, rng: np.random.Generator):
         demo = demo_trajectory_of(env)
         q = demo.q.copy()
-        q[:, 0] += _target_angle(env) - nominal_angle  # the base joint turns about the same axis
+        # the base joint turns about the same axis as the target, but only while the cup is carried
+        # to it and poured: the cup is grasped (and put back) where it stands
+        q[:, 0] += (_target_angle(env) - nominal_angle) * _towards_target(env, len(q))
         varied = JointTrajectory(demo.t, q, demo.stroke, demo.effort, meta=demo.meta)
         return TrajectoryPolicy(varied, control_hz=control_hz_of(env), speed=float(rng.uniform(*speed_range)))
 

@@ -31,6 +31,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--eval-episodes", type=int, default=10)
     p.add_argument("--only-successful", action="store_true", help="clone only the episodes that poured")
+    p.add_argument("--arm", choices=("absolute", "offset"), default="absolute",
+                   help="regress joint targets (absolute) or their offset from the measured joints")
     p.add_argument("--reflex", choices=("on", "off"), default="on", help="reflex during evaluation")
     p.add_argument("--out", default="runs/bc")
     args = p.parse_args(argv)
@@ -43,7 +45,8 @@ def main(argv: list[str] | None = None) -> int:
     cfg = LearningEnvConfig.from_dict(recorded["env_config"])
     t0 = time.perf_counter()
     net, codec, losses = train_bc(
-        dataset, args.epochs, args.batch_size, args.lr, seed=args.seed, only_successful=args.only_successful
+        dataset, args.epochs, args.batch_size, args.lr, seed=args.seed, only_successful=args.only_successful,
+        arm_mode=args.arm,
     )
     train_s = time.perf_counter() - t0
     out = save_bc_bundle(args.out, net, codec, cfg, extra={"dataset_id": args.dataset_id})

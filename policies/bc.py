@@ -31,6 +31,8 @@ ERR_EMPTY_DATASET = (
     "(more) demonstrations first"
 )
 ERR_BC_BUNDLE = "{path} is not a BC bundle: it lacks {missing}; train one with examples/train_bc.py"
+ARM_MODES = ("absolute", "offset")
+ERR_ARM_MODE = "arm_mode={mode!r}: choose one of {choices}"
 ERR_BC_ARGS = "epochs and batch_size must be positive integers; got epochs={epochs!r}, batch_size={batch!r}"
 
 VECTOR_KEYS = ("arm_qpos", "gripper", "phase", "proxies")
@@ -73,23 +75,36 @@ def _vector(obs: dict[str, np.ndarray]) -> np.ndarray:
 class BCActionCodec:
     """Env action <-> network target, with scales taken from the demonstrations themselves."""
 
-    def __init__(self, arm_scale: np.ndarray, closed_stroke: float, low: np.ndarray, high: np.ndarray) -> None:
+    def __init__(self, arm_scale: np.ndarray, closed_stroke: float, low: np.ndarray, high: np.ndarray,
+                 arm_mode: str = "offset", arm_centre: np.ndarray | None = None) -> None:
+        if arm_mode not in ARM_MODES:
+            raise ValueError(ERR_ARM_MODE.format(mode=arm_mode, choices=ARM_MODES))
+        self.arm_mode = arm_mode
         self.arm_scale = np.asarray(arm_scale, dtype=np.float64)
+        self.arm_centre = np.zeros(6) if arm_centre is None else np.asarray(arm_centre, dtype=np.float64)
         self.closed_stroke = float(closed_stroke)
         self.low = np.asarray(low, dtype=np.float64)
         self.high = np.asarray(high, dtype=np.float64)
 
     @classmethod
-    def fit(cls, actions: np.ndarray, qpos: np.ndarray, low: np.ndarray, high: np.ndarray) -> BCActionCodec:
-        delta = np.abs(actions[:, :6] - qpos)
-        arm_scale = delta.max(axis=0) + 1e-3  # the largest offset demonstrated maps to +-1
+    def fit(cls, actions: np.ndarray, qpos: np.ndarray, low: np.ndarray, high: np.ndarray,
+            arm_mode: str = "absolute") -> BCActionCodec:
         closed = actions[:, 7] > 0
         closed_stroke = float(np.median(actions[closed, 6])) if closed.any() else 0.0
-        return cls(arm_scale, closed_stroke, low, high)
+        if arm_mode == "absolute":
+            # the demonstrated range of each joint target maps to +-1 (a little margin beyond it)
+            lo, hi = actions[:, :6].min(axis=0), actions[:, :6].max(axis=0)
+            return cls(0.55 * (hi - lo) + 1e-3, closed_stroke, low, high, arm_mode, 0.5 * (hi + lo))
+        delta = np.abs(actions[:, :6] - qpos)
+        arm_scale = delta.max(axis=0) + 1e-3  # the largest offset demonstrated maps to +-1
+        return cls(arm_scale, closed_stroke, low, high, arm_mode)
+
+    def _arm_base(self, qpos: np.ndarray) -> np.ndarray:
+        return np.asarray(qpos, np.float64) if self.arm_mode == "offset" else self.arm_centre
 
     def encode(self, actions: np.ndarray, qpos: np.ndarray) -> np.ndarray:
         out = np.empty((len(actions), 8), np.float32)
-        out[:, :6] = np.clip((actions[:, :6] - qpos) / self.arm_scale, -1.0, 1.0)
+        out[:, :6] = np.clip((actions[:, :6] - self._arm_base(qpos)) / self.arm_scale, -1.0, 1.0)
         out[:, 6] = np.where(actions[:, 7] > 0, 1.0, -1.0)
         out[:, 7] = np.clip(2.0 * actions[:, 7] / self.high[7] - 1.0, -1.0, 1.0)
         return out
@@ -97,7 +112,7 @@ class BCActionCodec:
     def decode(self, out: np.ndarray, qpos: np.ndarray) -> np.ndarray:
         out = np.clip(np.nan_to_num(np.asarray(out, np.float64), nan=0.0), -1.0, 1.0)
         a = np.empty(8)
-        a[:6] = np.asarray(qpos, np.float64) + self.arm_scale * out[:6]
+        a[:6] = self._arm_base(qpos) + self.arm_scale * out[:6]
         if out[6] > 0:  # closed: the demonstrations' stroke, an effort that is never the open intent 0
             a[6], a[7] = self.closed_stroke, max((out[7] + 1.0) * 0.5 * self.high[7], 1.0)
         else:
@@ -106,11 +121,13 @@ class BCActionCodec:
 
     def to_dict(self) -> dict:
         return {"arm_scale": self.arm_scale.tolist(), "closed_stroke": self.closed_stroke,
-                "low": self.low.tolist(), "high": self.high.tolist()}  # fmt: skip
+                "low": self.low.tolist(), "high": self.high.tolist(), "arm_mode": self.arm_mode,
+                "arm_centre": self.arm_centre.tolist()}  # fmt: skip
 
     @classmethod
     def from_dict(cls, d: dict) -> BCActionCodec:
-        return cls(np.asarray(d["arm_scale"]), d["closed_stroke"], np.asarray(d["low"]), np.asarray(d["high"]))
+        return cls(np.asarray(d["arm_scale"]), d["closed_stroke"], np.asarray(d["low"]), np.asarray(d["high"]),
+                   d.get("arm_mode", "offset"), d.get("arm_centre"))
 
 
 def dataset_arrays(
@@ -145,6 +162,7 @@ def train_bc(
     lr: float = 1e-3,
     seed: int = 0,
     only_successful: bool = False,
+    arm_mode: str = "absolute",
 ) -> tuple[BCNet, BCActionCodec, list[float]]:
     """Fit a :class:`BCNet` to the dataset; returns the net, its action codec and each epoch's mean loss."""
     if not (isinstance(epochs, int) and epochs > 0 and isinstance(batch_size, int) and batch_size > 0):
@@ -153,7 +171,7 @@ def train_bc(
     rng = np.random.default_rng(seed)
     vec, tac, act, qpos = dataset_arrays(dataset, only_successful)
     space = dataset.action_space
-    codec = BCActionCodec.fit(act, qpos, space.low, space.high)
+    codec = BCActionCodec.fit(act, qpos, space.low, space.high, arm_mode)
     target = codec.encode(act, qpos)
     net = BCNet(vec.shape[1], tuple(tac.shape[1:]) if tac is not None else None)
     opt = torch.optim.Adam(net.parameters(), lr=lr)

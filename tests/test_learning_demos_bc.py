@@ -90,3 +90,51 @@ def test_tiny_bc_epochs_reduce_the_loss_and_deploy(recorded, tmp_path):
     policy.reset()
     assert env.action_space.contains(a1)
     np.testing.assert_array_equal(a1, policy.act(obs, info))
+
+
+def _codec_data(n=50, seed=0):
+    rng = np.random.default_rng(seed)
+    qpos = np.cumsum(rng.normal(0, 0.02, (n, 6)), axis=0)
+    actions = np.zeros((n, 8))
+    actions[:, :6] = qpos + rng.normal(0, 0.01, (n, 6))
+    actions[:, 6], actions[:, 7] = 0.05, np.where(np.arange(n) < 5, 0.0, 1200.0)
+    actions[:5, 6] = 0.07
+    low, high = np.r_[np.full(6, -3.0), 0.0, 0.0], np.r_[np.full(6, 3.0), 0.07, 5000.0]
+    return actions, qpos, low, high
+
+
+@pytest.mark.parametrize("mode", ["absolute", "offset"])
+def test_bc_codec_round_trips_the_demonstrated_actions(mode):
+    from policies.bc import BCActionCodec
+
+    actions, qpos, low, high = _codec_data()
+    codec = BCActionCodec.fit(actions, qpos, low, high, arm_mode=mode)
+    codec = BCActionCodec.from_dict(codec.to_dict())  # what a bundle stores
+    enc = codec.encode(actions, qpos)
+    assert np.all(np.abs(enc) <= 1.0)
+    for k in (2, 30):
+        dec = codec.decode(enc[k], qpos[k])
+        np.testing.assert_allclose(dec[:6], actions[k, :6], atol=1e-5)
+        assert (dec[7] > 0) == (actions[k, 7] > 0)
+
+
+def test_bc_absolute_targets_cannot_run_away_from_the_demonstrated_range():
+    # offsets integrate: a constant network bias walks the joint away from anything demonstrated
+    # (the base joint reached 3.3 rad that way); absolute targets stay inside the demonstrated range
+    from policies.bc import ERR_ARM_MODE, BCActionCodec
+
+    actions, qpos, low, high = _codec_data()
+    absolute = BCActionCodec.fit(actions, qpos, low, high, arm_mode="absolute")
+    offset = BCActionCodec.fit(actions, qpos, low, high, arm_mode="offset")
+    q_abs, q_off = qpos[0].copy(), qpos[0].copy()
+    biased = np.full(8, 0.3)
+    for _ in range(200):
+        q_abs = absolute.decode(biased, q_abs)[:6]
+        q_off = offset.decode(biased, q_off)[:6]
+    lo, hi = actions[:, :6].min(0), actions[:, :6].max(0)
+    assert np.all(q_abs <= hi + 0.1 * (hi - lo) + 1e-9) and np.all(q_abs >= lo)
+    assert np.any(q_off > hi + 1.0)
+    assert BCActionCodec.from_dict({k: v for k, v in offset.to_dict().items() if k != "arm_mode"}).arm_mode == "offset"
+    with pytest.raises(ValueError) as info:
+        BCActionCodec(offset.arm_scale, 0.05, low, high, arm_mode="velocity")
+    assert str(info.value) == ERR_ARM_MODE.format(mode="velocity", choices=("absolute", "offset"))

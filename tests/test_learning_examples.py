@@ -41,3 +41,22 @@ def test_train_pour_cli_and_compare(tmp_path, capsys):
     _run("train_pour.py", "--compare", str(run), "--png", str(tmp_path / "c.png"))
     assert (tmp_path / "c.png").is_file()
     assert '"run": "run"' in capsys.readouterr().out
+
+
+def test_replay_demos_grasp_where_the_cup_stands():
+    # the replay demonstrator turns the base towards the target only while carrying and pouring:
+    # turning it during the grasp put the pads off the cup (off-centre grasps, crushed demos)
+    import types
+
+    import numpy as np
+
+    ns = runpy.run_path(str(EXAMPLES / "record_demos.py"))
+    phase = ["grasp"] * 5 + ["lift"] * 3 + ["carry"] * 6 + ["tilt"] * 4 + ["pour"] * 2 + ["return"] * 6 + ["end"]
+    env = types.SimpleNamespace(unwrapped=types.SimpleNamespace(demo_trajectory=lambda: {"phase": np.array(phase)}))
+    w = ns["_towards_target"](env, len(phase))
+    labels = np.array(phase)
+    assert np.all(w[np.isin(labels, ["grasp", "lift", "end"])] == 0.0)
+    assert np.all(w[np.isin(labels, ["tilt", "pour"])] == 1.0)
+    carry = w[labels == "carry"]
+    assert carry[0] == 0.0 and carry[-1] == 1.0 and np.all(np.diff(carry) >= 0)
+    assert np.all(ns["_towards_target"](env, 3) == 1.0)  # no phase labels of that length: turn all
