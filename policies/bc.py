@@ -76,7 +76,7 @@ class BCActionCodec:
     """Env action <-> network target, with scales taken from the demonstrations themselves."""
 
     def __init__(self, arm_scale: np.ndarray, closed_stroke: float, low: np.ndarray, high: np.ndarray,
-                 arm_mode: str = "offset", arm_centre: np.ndarray | None = None) -> None:
+                 arm_mode: str = "absolute", arm_centre: np.ndarray | None = None) -> None:
         if arm_mode not in ARM_MODES:
             raise ValueError(ERR_ARM_MODE.format(mode=arm_mode, choices=ARM_MODES))
         self.arm_mode = arm_mode

@@ -11,9 +11,9 @@ Joint targets are interpolated linearly in time; gripper commands are held piece
 from __future__ import annotations
 
 import json
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
