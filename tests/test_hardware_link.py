@@ -101,3 +101,34 @@ def test_commands_refused_when_latched(node_link):
         link.send_joints(np.zeros(6))
     assert wait_until(lambda: node.snapshot().n_gripper_cmds == n + 1, 1.0)
     assert node.snapshot().last_gripper_cmd_raw[1] <= 2000
+
+
+def test_safe_hold_uses_the_last_good_gripper_frame_not_the_sdk_default(node_link, monkeypatch):
+    # The SDK's parsed gripper state can still be its default 0 (= fully closed) when gripper frames
+    # stop or arrive malformed early; holding "where it is" must not read that as a measurement.
+    from tactilereflex_gym.hardware.piper_link import Feedback
+
+    node, link = node_link
+    link.connect()
+    link.enable()
+    link.send_gripper(0.0, 2000)
+    squeezed = 0.04 - 2000 * node.gripper_compliance
+    assert wait_until(lambda: abs(link.feedback().stroke - squeezed) < 1e-4, 2.0)
+    real = link.feedback()
+    monkeypatch.setattr(link, "feedback", lambda: Feedback(q=real.q, stroke=0.0, effort=0.0, gripper_status=0,
+                                                           ages=real.ages))
+    stroke, effort = link.safe_hold("gripper frames malformed")
+    assert stroke == pytest.approx(squeezed, abs=2e-4) and effort == 2000
+
+
+def test_safe_hold_without_any_gripper_knowledge_commands_nothing(node_link):
+    node, link = node_link
+    link.connect()
+    link.enable()
+    link._last_data.pop(P.ID_GRIPPER_FEEDBACK)  # never measured (as if no valid frame had arrived) ...
+    link.stroke_cmd = None                      # ... and never commanded
+    n = node.snapshot().n_gripper_cmds
+    stroke, _ = link.safe_hold("test")
+    assert np.isnan(stroke)
+    time.sleep(0.1)
+    assert node.snapshot().n_gripper_cmds == n  # nothing sent: no invented opening to squeeze to

@@ -166,7 +166,10 @@ class PiperLink:
     def enable(self, timeout: float = 2.0) -> None:
         """Enable all motors and the gripper, select CAN control in joint (MOVE J) mode."""
         sdk = self._require()
-        fb = self.feedback()
+        # connect() saw a gripper frame, but the SDK may not have parsed it yet (its default is 0 =
+        # closed): the opening comes from the link's own copy of that frame
+        opening = self._last_good_stroke()
+        opening = self.feedback().stroke if opening is None else opening
         log.info("enabling Piper on %s", self.channel)
         deadline = time.monotonic() + timeout
         while True:
@@ -174,7 +177,7 @@ class PiperLink:
                 sdk.EnableArm(7)
                 sdk.ModeCtrl(0x01, 0x01, self.speed_percent, 0x00)
                 # hold the current opening with zero effort: enabling must not squeeze anything
-                sdk.GripperCtrl(stroke_to_sdk(fb.stroke), 0, P.GRIPPER_CODE_ENABLE, 0)
+                sdk.GripperCtrl(stroke_to_sdk(opening), 0, P.GRIPPER_CODE_ENABLE, 0)
             time.sleep(0.03)
             arm_ok, grip_ok = self._enabled_bits()
             if arm_ok and grip_ok:
@@ -184,7 +187,7 @@ class PiperLink:
                     ERR_NOT_ENABLED.format(channel=self.channel, timeout=timeout, arm=arm_ok, gripper=grip_ok)
                 )
         self.q_cmd = self.feedback().q.copy()
-        self.stroke_cmd, self.effort_cmd = fb.stroke, 0.0
+        self.stroke_cmd, self.effort_cmd = opening, 0.0
         log.info("Piper on %s enabled (CAN control, MOVE J, speed %d%%)", self.channel, self.speed_percent)
 
     def home(self, q_home: np.ndarray, stroke: float, effort: float = 0.0, timeout: float = 10.0,
@@ -249,9 +252,18 @@ class PiperLink:
         with self._cmd_lock:
             first = self._latched is None
             self._latched = self._latched or reason
-            fb = self.feedback() if self._sdk is not None else None
-            stroke = fb.stroke if fb is not None and math.isfinite(fb.stroke) else (self.stroke_cmd or 0.0)
+            # the opening from the last plausible gripper frame this link accepted, not the SDK's
+            # parsed state: that can still be a default 0 (= fully closed) when the gripper frames
+            # stop or go bad early; with neither a measurement nor a command the gripper is left alone
+            stroke = self._last_good_stroke()
+            if stroke is None and self.stroke_cmd is not None and math.isfinite(self.stroke_cmd):
+                stroke = self.stroke_cmd
             effort = max(self.effort_cmd, 0.0) if math.isfinite(self.effort_cmd) else 0.0
+            if stroke is None:
+                if first:
+                    log.warning("safe hold on %s: no gripper measurement or command yet; gripper not commanded",
+                                self.channel)
+                return math.nan, effort
             if self._sdk is not None:
                 try:
                     self._sdk.GripperCtrl(stroke_to_sdk(stroke), effort_to_sdk(effort), P.GRIPPER_CODE_ENABLE, 0)
@@ -308,6 +320,10 @@ class PiperLink:
 
     def _missing_ids(self) -> tuple[int, ...]:
         return tuple(arb for arb in P.LIVENESS_IDS if arb not in self._last_seen)
+
+    def _last_good_stroke(self) -> float | None:
+        data = self._last_data.get(P.ID_GRIPPER_FEEDBACK)
+        return stroke_from_sdk(P.unpack_gripper_feedback(data)[0]) if data is not None else None
 
     def _raw_byte(self, arb: int, index: int) -> int:
         data = self._last_data.get(arb)
