@@ -211,13 +211,15 @@ class SafetySupervisor:
         with self._lock:
             first = self._fault is None
             if first:
+                # hold first, publish after: whoever sees the fault must find the link latched and
+                # the hold command sent (not the policy's last command still standing)
+                try:
+                    self.link.safe_hold(fault.reason)
+                except Exception:  # noqa: BLE001
+                    log.exception("safe hold failed")
                 self._fault = fault
         if first:
             log.error("watchdog: %s", fault.reason)
-            try:
-                self.link.safe_hold(fault.reason)
-            except Exception:  # noqa: BLE001
-                log.exception("safe hold failed")
             if self.on_fault is not None:
                 self.on_fault(fault)
 
