@@ -38,8 +38,8 @@ import cv2
 import numpy as np
 
 from tactilereflex_gym.reflex.frames import check_frame
-from tactilereflex_gym.reflex.params import ReflexParams
-from tactilereflex_gym.reflex.proxies import RESOLUTION_NOTE, ProxyReading, _Sensor
+from tactilereflex_gym.reflex.params import RESOLUTION_NOTE, ReflexParams
+from tactilereflex_gym.reflex.proxies import ProxyReading, _Sensor
 
 ERR_NO_NOISE_FRAMES = "estimate_noise_floor needs at least one no-contact frame, got none"
 ERR_NOISE_SHAPE = "noise frame {index} has shape {shape} but the reference has {ref}: record both at one resolution"

@@ -35,6 +35,7 @@ ERR_FILE_FORMAT = "cannot read reflex parameters from {path}: {reason}"
 RESOLUTION_NOTE = "tactile_resolution"
 """``ReflexParams.notes`` key: [width, height] of the frames the pixel thresholds were calibrated on."""
 
+
 @dataclass
 class ReflexParams:
     """All tunable and calibrated quantities of the reflex.

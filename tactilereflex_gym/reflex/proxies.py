@@ -214,7 +214,7 @@ class TactileProxies:
         self._sensors = (_Sensor(self.params), _Sensor(self.params))
         # one worker: the right sensor runs there while the calling thread does the left one
         self._pool = ThreadPoolExecutor(max_workers=1) if self.params.parallel_sensors else None
-        self._warned_for: list | None = None
+        self._warned_resolution = False
         self._shape: tuple[int, int] | None = None
         self.last_masks: tuple[np.ndarray, np.ndarray] | None = None
         """Contact masks of the last update (uint8, 255 = support), for display and calibration."""
@@ -238,12 +238,12 @@ class TactileProxies:
         """Take the no-contact reference I_ref from one frame of each sensor (open gripper)."""
         lf, rf = check_pair(left, right)
         calibrated = self.params.notes.get(RESOLUTION_NOTE)
-        if calibrated and tuple(calibrated) != (lf.shape[1], lf.shape[0]) and calibrated != self._warned_for:
+        if calibrated and tuple(calibrated) != (lf.shape[1], lf.shape[0]) and not self._warned_resolution:
             # theta_s, theta_c and n_min are in pixels of the calibration frames: at another size
             # slip and release fire at the wrong speeds (and F_n's contact gate changes)
             warnings.warn(WARN_RESOLUTION.format(w=lf.shape[1], h=lf.shape[0], cw=calibrated[0], ch=calibrated[1]),
                           stacklevel=2)
-            self._warned_for = calibrated
+            self._warned_resolution = True  # once per instance, not every episode
         for s, f in zip(self._sensors, (lf, rf), strict=True):
             s.set_reference(f)
             s.reset()
