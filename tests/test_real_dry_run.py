@@ -39,7 +39,9 @@ def test_cli_dry_run_exit_code(no_leaks, capsys):
     if "watchdog fault: none" in out:
         assert rc == 0 and "reflex -> HOLDING" in out and "grasp held" in out
     else:
-        assert rc == 1 and "grasp NOT held" in out
+        # a fault ends the session with exit code 1 whatever the grasp: the safe hold is meant to
+        # keep a held object held, so "grasp held" is a valid outcome here too
+        assert rc == 1 and "result: grasp" in out
 
 
 def test_real_cli_refuses_to_move_without_yes(capsys):
