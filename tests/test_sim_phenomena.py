@@ -1,10 +1,15 @@
 """The paper's phenomena emerge from the physics (privileged state; no scripted motion)."""
 
+import mujoco
 import numpy as np
 import pytest
 
+from tactilereflex_gym.reflex.params import ReflexParams
+from tactilereflex_gym.reflex.proxies import TactileProxies
+
 from tactilereflex_gym.sim import world as W
 from tactilereflex_gym.sim.protocol import ForceEvent, Protocol
+from tactilereflex_gym.sim.tactile import TactileConfig, TactileSensorModel
 from tactilereflex_gym.sim.world import SimWorld, grasped_hold
 
 
@@ -89,15 +94,32 @@ def test_4b_brief_peak_leaves_no_irreversible_set():
 
 def test_6_press_release_shifts_load_on_pads():
     w = grasped_hold("soft", 45.0, effort=2000)
-    rest = w.step(0.5)
+    sensor = TactileSensorModel(w.model, TactileConfig(width=160, height=120))
+    sensor.reset(np.random.default_rng(0))
+    empty = mujoco.MjData(w.model)
+    mujoco.mj_forward(w.model, empty)
+    proxies = TactileProxies(ReflexParams())
+    proxies.set_reference(*sensor.render(empty))
+
+    def hold(duration: float) -> tuple[dict, float]:
+        cops = []
+        for _ in range(round(duration * 12)):
+            s = w.step(1 / 12)
+            cops.append(proxies.update(*sensor.render(w.data), refresh_reference=False).cop_y_mean)
+        return s, float(np.mean(cops[-3:]))
+
+    rest, rest_cop = hold(0.5)
     t0 = w.time
     w.external_force = Protocol([ForceEvent(t0, t0 + 0.8, (0.0, 0.0, -0.6), (0.0, 0.0, 0.055), "press")])
-    pressed = w.step(0.6)
-    released = w.step(0.8)
+    pressed, pressed_cop = hold(0.6)
+    released, released_cop = hold(0.8)
     assert pressed["pad_tangential_force"].sum() > rest["pad_tangential_force"].sum() + 0.4
     assert released["pad_tangential_force"].sum() < pressed["pad_tangential_force"].sum() - 0.4
-    # the contact point on the pads moves along gravity (image +y) under the added load
-    assert pressed["pad_cop_m"][:, 1].mean() > rest["pad_cop_m"][:, 1].mean()
+    # The added load shears the gel: the imaged centre of pressure moves along gravity (image +y)
+    # and comes back on release. MuJoCo contacts have no tangential compliance, so this is the
+    # tactile model's shear response to the physical tangential force, not a contact-point move.
+    assert pressed_cop > rest_cop + 0.5
+    assert released_cop < pressed_cop - 0.5
 
 
 def test_7_off_centre_grasp_gives_unequal_contact():

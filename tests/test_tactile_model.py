@@ -217,12 +217,14 @@ def test_load_decrease_moves_the_centre_of_pressure_up():
 
 
 def test_off_centre_grasp_asymmetry_with_area_invariant_shear_noise():
-    rig = Rig(right_pad_pitch_deg=4.0)
+    # The crowned gel rolls its contact towards the tilt instead of lifting off on one side, so a
+    # misaligned pad costs less than on a flat gel (8 deg: about 1.7x; docs/tactile.md)
+    rig = Rig(right_pad_pitch_deg=8.0)
     rig.squeeze(2.0)
     readings = rig.read(40)
     fn = np.array([[r.left.fn_raw, r.right.fn_raw] for r in readings]).mean(0)
     area = np.array([[r.left.support, r.right.support] for r in readings]).mean(0)
-    assert fn[0] / fn[1] > 3 and area[0] / area[1] > 3
+    assert fn[0] / fn[1] > 1.5 and area[0] / area[1] > 1.5
     p95 = np.percentile(_sy(readings), 95, axis=0)
     assert 0.5 < p95[0] / p95[1] < 2.0
 

@@ -17,6 +17,13 @@ ray casts see only this group."""
 CUP_BODY = "cup"
 GEL_HALF_SIZE = (0.012, 0.009)
 """Half extents (x, y) of the gel sensing area in metres, 4:3 like the 640x480 image."""
+GEL_FLAT_HALF_LEN = 0.002
+"""Half-height (m, along image y) of the flat crest of the crowned gel."""
+GEL_CROWN_RADIUS = 0.03
+"""Radius (m) of the gel's crown beyond the flat crest, in the image y direction: the gel surface
+lies ``R - sqrt(R^2 - (|y| - GEL_FLAT_HALF_LEN)^2)`` behind the crest plane (no crown along x).
+The physics pad is the flat crest (a box ``GEL_FLAT_HALF_LEN`` high), the tactile model adds the
+crown to the ray-cast gap (docs/simulator.md, "Gel crown")."""
 
 # --- extensions by the simulator (names used by sim/scene.py, sim/world.py and the envs) ---
 OBJECT_VISUAL_GROUP = 1

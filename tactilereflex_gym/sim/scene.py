@@ -48,7 +48,15 @@ PATCH_RADIUS = 0.014
 """Radius (m) of the vertical capsule that stands for the wall under a pad. A line contact (two
 contact points) keeps the squeezed cup stable against rolling, which a single curved point
 contact is not; the horizontal curvature is twice the real cup's (see docs/simulator.md)."""
-PATCH_HALF_LEN = 0.002
+PATCH_HALF_LEN = 0.018
+"""Half-length (m) of the straight part of one wall capsule."""
+WALL_SEGMENTS = (-0.008,)
+"""Heights (m, relative to ``CupSpec.grasp_height``) of the stacked wall capsules under each pad.
+Their straight parts abut, so the wall is one continuous vertical line from the soft cup's rim
+(2 mm under the hard cup's) down to 26 mm under the grasp height: a pad anywhere along it (a grasp 15 mm low, the gel half-height
+9 mm) presses a straight wall, as on a real cup, instead of the rounded end of one short capsule.
+Each capsule gives MuJoCo's capsule-box collider two contact points, so the load spreads along the
+contact line and moves with the cup when it slides (docs/simulator.md, "Cup wall")."""
 CONTACT_SOLREF = (0.004, 1.0)
 CONTACT_SOLIMP = (0.95, 0.99, 0.0005, 0.5, 2.0)
 
@@ -64,7 +72,7 @@ def gripper_xml() -> str:
     """Gripper body for the flange: palm, two fingers on slide joints, gel pads and tactile sites."""
     gx, gz = cv.GEL_HALF_SIZE[1], cv.GEL_HALF_SIZE[0]  # image y -> gripper x, image x -> gripper z
     pad_common = (
-        f'type="box" size="{gx} {PAD_THICK / 2} {gz}" group="2" contype="4" conaffinity="2" condim="6" '
+        f'type="box" size="{cv.GEL_FLAT_HALF_LEN} {PAD_THICK / 2} {gz}" group="2" contype="4" conaffinity="2" condim="6" '
         f'friction="0.1 0.0001 0.0001" solref="{_f(CONTACT_SOLREF)}" solimp="{_f(CONTACT_SOLIMP)}" '
         'rgba="0.2 0.2 0.25 1" mass="0.005"'
     )
@@ -74,6 +82,8 @@ def gripper_xml() -> str:
             f'<body name="finger_{side}" pos="0 0 {PAD_Z}">'
             f'<joint name="finger_{side}" type="slide" axis="0 {sgn} 0" range="0 0.035" armature="0.1" damping="20"/>'
             f'<geom name="pad_{side}" pos="0 {sgn * PAD_THICK / 2} 0" {pad_common}/>'
+            f'<geom pos="0 {sgn * PAD_THICK / 2} 0" type="box" size="{gx} {PAD_THICK / 2} {gz}" group="1" '
+            'contype="0" conaffinity="0" rgba="0.2 0.2 0.25 1" mass="0"/>'
             f'<geom type="box" pos="0 {sgn * (PAD_THICK + 0.004)} -0.03" size="0.012 0.004 0.045" group="1" '
             'contype="0" conaffinity="0" rgba="0.15 0.15 0.15 1" mass="0.02"/>'
             f'<site name="tactile_{side}" pos="0 0 0" xyaxes="{xy}" size="0.002" group="4"/>'
@@ -100,6 +110,13 @@ def cup_xml(spec: CupSpec, pos: np.ndarray, volume_ml: float) -> str:
         f'condim="6" friction="{friction}" solref="{_f(CONTACT_SOLREF)}" solimp="{_f(CONTACT_SOLIMP)}" '
         'rgba="0.85 0.85 0.95 0.6"'
     )
+
+    def capsules(side: str, y: float, z0: float, mass: float) -> str:
+        return "".join(
+            f'<geom name="wall_{side}_patch{k}" pos="0 {y:.9g} {z0 + dz:.9g}" mass="{mass:.9g}" {patch_attr}/>'
+            for k, dz in enumerate(WALL_SEGMENTS)
+        )
+
     walls = []
     n_wall_masses = 0
     for side, sgn in (("left", 1), ("right", -1)):
@@ -115,13 +132,11 @@ def cup_xml(spec: CupSpec, pos: np.ndarray, volume_ml: float) -> str:
                 f'<body name="wall_{side}">'
                 f'<joint name="wall_{side}_elastic" type="slide" axis="0 {-sgn} 0" '
                 f'stiffness="{spec.wall_stiffness}" damping="12" armature="0.05" range="-0.001 0.02"/>'
-                f'<geom name="wall_{side}_patch" pos="0 {-sgn * c} 0" mass="{patch_mass}" {patch_attr}/>'
-                "</body></body>"
+                + capsules(side, -sgn * c, 0.0, patch_mass / len(WALL_SEGMENTS))
+                + "</body></body>"
             )
         else:
-            walls.append(
-                f'<geom name="wall_{side}_patch" pos="0 {sgn * (Ro - c)} {spec.grasp_height}" mass="0" {patch_attr}/>'
-            )
+            walls.append(capsules(side, sgn * (Ro - c), spec.grasp_height, 0.0))
     shell_mass = max(spec.mass - n_wall_masses * (patch_mass + 0.0002), 1e-4)
     Ixx = shell_mass * (R**2 / 2 + H**2 / 12)
     Izz = shell_mass * R**2

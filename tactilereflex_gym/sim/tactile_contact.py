@@ -11,7 +11,14 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from tactilereflex_gym.sim.conventions import GEL_HALF_SIZE, OBJECT_GEOM_GROUP, PAD_GEOMS, TACTILE_SITES
+from tactilereflex_gym.sim.conventions import (
+    GEL_CROWN_RADIUS,
+    GEL_FLAT_HALF_LEN,
+    GEL_HALF_SIZE,
+    OBJECT_GEOM_GROUP,
+    PAD_GEOMS,
+    TACTILE_SITES,
+)
 
 ERR_MISSING_NAME = (
     "the MuJoCo model has no {kind} named {name!r}; the tactile model needs the names of "
@@ -62,6 +69,9 @@ class PadContactProbe:
         xs = ((np.arange(self.nx) + 0.5) / self.nx * 2 - 1) * hx
         ys = ((np.arange(self.ny) + 0.5) / self.ny * 2 - 1) * hy
         self.gx, self.gy = np.meshgrid(xs, ys)
+        # the crowned gel surface lies this far behind the crest plane the rays are measured from
+        off = np.clip(np.abs(self.gy) - GEL_FLAT_HALF_LEN, 0.0, GEL_CROWN_RADIUS)
+        self.crown_sag = (GEL_CROWN_RADIUS - np.sqrt(GEL_CROWN_RADIUS**2 - off**2)).ravel()
         # rays from a pinhole h behind the gel through each grid point: dist == 1 at the gel surface
         self.vec_site = np.stack([self.gx.ravel(), self.gy.ravel(), np.full(self.gx.size, self.h)], axis=1)
         self.nray = self.gx.size
@@ -130,7 +140,7 @@ class PadContactProbe:
         dist = self._dist
         hit = (self._geomid >= 0) & (dist >= 0)
         gap = np.full(self.nray, np.inf)
-        gap[hit] = (dist[hit] - 1.0) * self.h
+        gap[hit] = (dist[hit] - 1.0) * self.h + self.crown_sag[hit]
         hit &= gap <= self.cutoff
         gap[~hit] = np.inf
         surf = np.full((self.nray, 2), np.nan)
@@ -157,7 +167,9 @@ class PadContactProbe:
                 circ = max(1, round(2 * np.pi * radius / self.period)) * self.period
                 s = np.arctan2(local[:, 1], local[:, 0]) / (2 * np.pi) * circ
                 out[k, 0] = s[0] + np.mod(s - s[0] + circ / 2, circ) - circ / 2
-                out[k, 1] = local[:, 2]
+                # along the axis from the body origin, not the geom centre: coaxial capsules stacked
+                # into one wall then share one continuous surface coordinate
+                out[k, 1] = (points[k] - data.xpos[self.model.geom_bodyid[g]]) @ gm[:, 2]
             else:
                 # flat face: drop the geom axis most aligned with the gel normal
                 drop = int(np.argmax(np.abs(normal @ gm)))

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import mujoco
 
-from tactilereflex_gym.sim.conventions import GEL_HALF_SIZE, OBJECT_GEOM_GROUP
+from tactilereflex_gym.sim.conventions import GEL_FLAT_HALF_LEN, GEL_HALF_SIZE, OBJECT_GEOM_GROUP
 
 CYLINDER_RADIUS = 0.03
 PAD_THICKNESS = 0.004
@@ -30,7 +30,8 @@ def scene_xml(
     ``right_pad_pitch_deg`` tilts the right pad about the horizontal axis of its surface, so it
     touches the vertical cylinder near one edge only (a left/right asymmetric grasp).
     """
-    hx, hy = GEL_HALF_SIZE
+    hx = GEL_HALF_SIZE[0]
+    hy = GEL_FLAT_HALF_LEN  # the physics pad is the crowned gel's flat crest, as in sim/scene.py
     t = PAD_THICKNESS / 2
     g = OBJECT_GEOM_GROUP
     return f"""
