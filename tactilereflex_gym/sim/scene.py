@@ -49,14 +49,12 @@ PATCH_RADIUS = 0.014
 contact points) keeps the squeezed cup stable against rolling, which a single curved point
 contact is not; the horizontal curvature is twice the real cup's (see docs/simulator.md)."""
 PATCH_HALF_LEN = 0.018
-"""Half-length (m) of the straight part of one wall capsule."""
-WALL_SEGMENTS = (-0.008,)
-"""Heights (m, relative to ``CupSpec.grasp_height``) of the stacked wall capsules under each pad.
-Their straight parts abut, so the wall is one continuous vertical line from the soft cup's rim
-(2 mm under the hard cup's) down to 26 mm under the grasp height: a pad anywhere along it (a grasp 15 mm low, the gel half-height
-9 mm) presses a straight wall, as on a real cup, instead of the rounded end of one short capsule.
-Each capsule gives MuJoCo's capsule-box collider two contact points, so the load spreads along the
-contact line and moves with the cup when it slides (docs/simulator.md, "Cup wall")."""
+PATCH_CENTRE = -0.008
+"""Height (m) of the wall capsule's centre relative to ``CupSpec.grasp_height``. With
+``PATCH_HALF_LEN`` its straight part runs from the soft cup's rim (2 mm under the hard cup's)
+down to 26 mm under the grasp height: a continuous wall wherever along it the pad closes (a grasp
+15 mm low, plus the gel's 9 mm half-height, stays on it). The pad's flat crest meets it in two
+contact points 4 mm apart (docs/simulator.md, "Gel crown")."""
 CONTACT_SOLREF = (0.004, 1.0)
 CONTACT_SOLIMP = (0.95, 0.99, 0.0005, 0.5, 2.0)
 
@@ -111,12 +109,6 @@ def cup_xml(spec: CupSpec, pos: np.ndarray, volume_ml: float) -> str:
         'rgba="0.85 0.85 0.95 0.6"'
     )
 
-    def capsules(side: str, y: float, z0: float, mass: float) -> str:
-        return "".join(
-            f'<geom name="wall_{side}_patch{k}" pos="0 {y:.9g} {z0 + dz:.9g}" mass="{mass:.9g}" {patch_attr}/>'
-            for k, dz in enumerate(WALL_SEGMENTS)
-        )
-
     walls = []
     n_wall_masses = 0
     for side, sgn in (("left", 1), ("right", -1)):
@@ -132,11 +124,14 @@ def cup_xml(spec: CupSpec, pos: np.ndarray, volume_ml: float) -> str:
                 f'<body name="wall_{side}">'
                 f'<joint name="wall_{side}_elastic" type="slide" axis="0 {-sgn} 0" '
                 f'stiffness="{spec.wall_stiffness}" damping="12" armature="0.05" range="-0.001 0.02"/>'
-                + capsules(side, -sgn * c, 0.0, patch_mass / len(WALL_SEGMENTS))
-                + "</body></body>"
+                f'<geom name="wall_{side}_patch" pos="0 {-sgn * c} {PATCH_CENTRE}" mass="{patch_mass}" {patch_attr}/>'
+                "</body></body>"
             )
         else:
-            walls.append(capsules(side, sgn * (Ro - c), spec.grasp_height, 0.0))
+            walls.append(
+                f'<geom name="wall_{side}_patch" pos="0 {sgn * (Ro - c)} {spec.grasp_height + PATCH_CENTRE}" '
+                f'mass="0" {patch_attr}/>'
+            )
     shell_mass = max(spec.mass - n_wall_masses * (patch_mass + 0.0002), 1e-4)
     Ixx = shell_mass * (R**2 / 2 + H**2 / 12)
     Izz = shell_mass * R**2

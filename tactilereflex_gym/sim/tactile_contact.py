@@ -167,8 +167,7 @@ class PadContactProbe:
                 circ = max(1, round(2 * np.pi * radius / self.period)) * self.period
                 s = np.arctan2(local[:, 1], local[:, 0]) / (2 * np.pi) * circ
                 out[k, 0] = s[0] + np.mod(s - s[0] + circ / 2, circ) - circ / 2
-                # along the axis from the body origin, not the geom centre: coaxial capsules stacked
-                # into one wall then share one continuous surface coordinate
+                # along the axis from the body origin: fixed to the object, wherever the geom sits in it
                 out[k, 1] = (points[k] - data.xpos[self.model.geom_bodyid[g]]) @ gm[:, 2]
             else:
                 # flat face: drop the geom axis most aligned with the gel normal

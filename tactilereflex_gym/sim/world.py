@@ -90,9 +90,7 @@ class SimWorld:
         self._elastic_joints = [
             m.joint(f"wall_{s}_elastic").id for s in cv.SENSOR_SIDES if _has_joint(m, f"wall_{s}_elastic")
         ]
-        self._patch_geoms = [
-            m.geom(f"wall_{s}_patch{k}").id for s in cv.SENSOR_SIDES for k in range(len(scene.WALL_SEGMENTS))
-        ]
+        self._patch_geoms = [m.geom(f"wall_{s}_patch").id for s in cv.SENSOR_SIDES]
         self._nominal = {
             "friction": m.geom_friction[self._patch_geoms].copy(),
             "stiffness": m.jnt_stiffness.copy(),
