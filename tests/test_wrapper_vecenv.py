@@ -33,7 +33,11 @@ def test_pickle_mid_episode_continues():
     assert r_orig["state"] == r_clone["state"] == "HOLDING"
     assert r_clone["sent_cmd"] == r_orig["sent_cmd"]
     assert r_clone["n_steps"] == r_orig["n_steps"]
-    clone.reset(seed=1)  # the rebuilt proxies take a fresh reference
+    # the proxies travel with the wrapper (EMA, previous frame, reference): the clone continues
+    # with the same proxies and controller record, not just the same state
+    for _ in range(5):
+        assert clone.step(a)[4]["reflex"] == env.step(a)[4]["reflex"]
+    clone.reset(seed=1)  # a new episode takes a fresh reference
     assert clone.step(grasp_actions(1, 0)[0])[4]["reflex"]["state"] == "IDLE"
 
 
