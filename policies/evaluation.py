@@ -39,6 +39,7 @@ def evaluate_policy(
                     "return": ret,
                     "steps": steps,
                     "water_poured_ml": float(info.get("water_poured_ml", 0.0) or 0.0),
+                    "permanent_set_mm": float(info.get("permanent_set_mm", 0.0) or 0.0),
                     "n_slip": int(reflex.get("n_slip", 0) or 0),
                     "n_protect": int(reflex.get("n_protect", 0) or 0),
                 }

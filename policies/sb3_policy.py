@@ -112,6 +112,8 @@ class SB3Policy:
 
     def reset(self, *, seed: int | None = None) -> None:
         self._step = 0
+        if seed is not None and not self.deterministic:
+            self.model.set_random_seed(seed)  # sampled actions reproducible per episode
 
     def _builder(self, obs: dict) -> PolicyObservation:
         if self._features is None:

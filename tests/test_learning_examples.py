@@ -42,6 +42,15 @@ def test_train_pour_cli_and_compare(tmp_path, capsys):
     assert (tmp_path / "c.png").is_file()
     assert '"run": "run"' in capsys.readouterr().out
 
+    def evaluate(*extra: str) -> list[dict]:
+        _run("train_pour.py", "--evaluate", str(run / "final"), "--eval-episodes", "2", "--seed", "3", *extra)
+        return [json.loads(line) for line in capsys.readouterr().out.splitlines() if line.startswith("{")]
+
+    lines = evaluate("--stochastic", "--eval-reflex", "off")
+    assert [r["seed"] for r in lines[:2]] == [3, 4]
+    assert lines[-1]["episodes"] == 2 and lines[-1]["reflex"] is False and lines[-1]["stochastic"] is True
+    assert evaluate("--stochastic", "--eval-reflex", "off") == lines  # sampled actions are seeded
+
 
 def test_replay_demos_grasp_where_the_cup_stands():
     # the replay demonstrator turns the base towards the target only while carrying and pouring:
