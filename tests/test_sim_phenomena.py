@@ -6,7 +6,6 @@ import pytest
 
 from tactilereflex_gym.reflex.params import ReflexParams
 from tactilereflex_gym.reflex.proxies import TactileProxies
-
 from tactilereflex_gym.sim import world as W
 from tactilereflex_gym.sim.protocol import ForceEvent, Protocol
 from tactilereflex_gym.sim.tactile import TactileConfig, TactileSensorModel
