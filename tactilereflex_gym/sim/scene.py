@@ -108,7 +108,6 @@ def cup_xml(spec: CupSpec, pos: np.ndarray, volume_ml: float) -> str:
         f'condim="6" friction="{friction}" solref="{_f(CONTACT_SOLREF)}" solimp="{_f(CONTACT_SOLIMP)}" '
         'rgba="0.85 0.85 0.95 0.6"'
     )
-
     walls = []
     n_wall_masses = 0
     for side, sgn in (("left", 1), ("right", -1)):
