@@ -50,7 +50,11 @@ def main(argv: list[str] | None = None) -> int:
 def _evaluate(args: argparse.Namespace) -> int:
     from policies import SB3Policy
 
-    policy = SB3Policy(args.evaluate, deterministic=not args.stochastic)
+    try:
+        policy = SB3Policy(args.evaluate, deterministic=not args.stochastic)
+    except FileNotFoundError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     cfg = policy.config
     if args.eval_reflex is not None:
         cfg = dataclasses.replace(cfg, reflex=args.eval_reflex == "on")

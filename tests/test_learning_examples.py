@@ -51,6 +51,18 @@ def test_train_pour_cli_and_compare(tmp_path, capsys):
     assert lines[-1]["episodes"] == 2 and lines[-1]["reflex"] is False and lines[-1]["stochastic"] is True
     assert evaluate("--stochastic", "--eval-reflex", "off") == lines  # sampled actions are seeded
 
+    sys.argv = ["train_pour.py", "--evaluate", str(tmp_path / "missing")]
+    try:
+        with pytest.raises(SystemExit) as exc:
+            runpy.run_path(str(EXAMPLES / "train_pour.py"), run_name="__main__")
+    finally:
+        sys.argv = ["pytest"]
+    assert exc.value.code == 2
+    from policies.sb3_policy import ERR_BUNDLE_MISSING
+
+    expected = ERR_BUNDLE_MISSING.format(path=tmp_path / "missing", missing=["model.zip", "policy_spec.json"])
+    assert expected in capsys.readouterr().err
+
 
 def test_replay_demos_grasp_where_the_cup_stands():
     # the replay demonstrator turns the base towards the target only while carrying and pouring:
