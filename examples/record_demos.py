@@ -1,14 +1,16 @@
 """Record demonstrations under the reflex into a local Minari dataset (never downloaded).
 
     python examples/record_demos.py --out data/demos --dataset-id tactilereflex/pour-replay-v0 \
-        --episodes 20 --demonstrator replay --speed-range 0.8 1.2
+        --episodes 20 --demonstrator replay --speed-range 1.0 1.0 --arm-noise-rad 0.025
 
 Per episode the cup (--cups), the water volume (--volume-range) and the target container (turned
 about the arm base by up to --target-angle-deg) are drawn at random. Demonstrators: ``replay`` (the
 env's shipped demo at a random speed, its base joint turned by the same angle as the target:
 TrajectoryPolicy) or ``scripted`` (ScriptedPourPolicy with a random tilt, reading the target from
 the scene). Tactile frames are stored downsampled (--tactile-size); the dataset's metadata names
-the env, its kwargs per episode and the reflex parameters. See docs/learning.md.
+the env, its kwargs per episode and the reflex parameters. --arm-noise-rad (default 0.025) injects
+joint noise into what is executed while the clean action is stored (DART), which behaviour cloning
+needs; 0 records the plain demonstrations. See docs/learning.md.
 """
 
 from __future__ import annotations
@@ -100,7 +102,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--dataset-id", default="tactilereflex/pour-replay-v0")
     p.add_argument("--episodes", type=int, default=20)
     p.add_argument("--demonstrator", choices=("replay", "scripted"), default="replay")
-    p.add_argument("--speed-range", type=float, nargs=2, default=(0.8, 1.2))
+    p.add_argument("--speed-range", type=float, nargs=2, default=(1.0, 1.0),
+                   help="replay speed drawn per episode (BC does not learn mixed speeds yet)")
     p.add_argument("--cups", nargs="+", choices=("soft", "hard"), default=["soft"])
     p.add_argument("--volume-range", type=float, nargs=2, default=(30.0, 60.0), metavar=("MIN", "MAX"))
     p.add_argument("--target-angle-deg", type=float, default=5.0, help="random turn of the target about the base")
@@ -113,6 +116,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--tactile-size", type=int, nargs=2, default=(48, 64), metavar=("H", "W"))
     p.add_argument("--tactile-resolution", type=int, nargs=2, default=None, metavar=("H", "W"),
                    help="full tactile frames of the env (default 480 640); calibrate --params at this size")
+    p.add_argument("--arm-noise-rad", type=float, default=0.025,
+                   help="DART: noise std on the executed joint targets (the clean action is stored)")
+    p.add_argument("--arm-noise-tau-s", type=float, default=0.5, help="correlation time of that noise")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--overwrite", action="store_true")
     args = p.parse_args(argv)
@@ -146,6 +152,8 @@ def main(argv: list[str] | None = None) -> int:
         overwrite=args.overwrite,
         algorithm_name=f"{args.demonstrator} demonstrator under TactileReflex (reflex={args.reflex})",
         vary=vary,
+        arm_noise_rad=args.arm_noise_rad,
+        arm_noise_tau_s=args.arm_noise_tau_s,
     )
     ok = sum(e["success"] for e in summary["episodes"])
     print(f"recorded {len(summary['episodes'])} episodes into {args.out}/{args.dataset_id}: "

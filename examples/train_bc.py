@@ -15,7 +15,7 @@ import sys
 import time
 from pathlib import Path
 
-from policies.bc import BCPolicy, save_bc_bundle, train_bc
+from policies.bc import DEFAULT_FEATURES, FEATURES, BCPolicy, save_bc_bundle, train_bc
 from policies.demos import dataset_summary, load_demonstrations
 from policies.evaluation import evaluate_policy
 from policies.learning_env import LearningEnvConfig
@@ -33,6 +33,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--only-successful", action="store_true", help="clone only the episodes that poured")
     p.add_argument("--arm", choices=("absolute", "offset"), default="absolute",
                    help="regress joint targets (absolute) or their offset from the measured joints")
+    p.add_argument("--features", nargs="+", choices=FEATURES, default=list(DEFAULT_FEATURES),
+                   help="what the network reads (default: joints and phase; see docs/learning.md on copycat)")
     p.add_argument("--reflex", choices=("on", "off"), default="on", help="reflex during evaluation")
     p.add_argument("--out", default="runs/bc")
     args = p.parse_args(argv)
@@ -44,16 +46,22 @@ def main(argv: list[str] | None = None) -> int:
     recorded = dataset_summary(dataset)
     cfg = LearningEnvConfig.from_dict(recorded["env_config"])
     t0 = time.perf_counter()
-    net, codec, losses = train_bc(
-        dataset, args.epochs, args.batch_size, args.lr, seed=args.seed, only_successful=args.only_successful,
-        arm_mode=args.arm,
-    )
+    try:
+        net, codec, losses = train_bc(
+            dataset, args.epochs, args.batch_size, args.lr, seed=args.seed, only_successful=args.only_successful,
+            arm_mode=args.arm, features=tuple(args.features),
+        )
+    except ValueError as exc:  # empty dataset, features it does not observe, bad epochs
+        print(f"train_bc: {exc}", file=sys.stderr)
+        return 2
     train_s = time.perf_counter() - t0
     out = save_bc_bundle(args.out, net, codec, cfg, extra={"dataset_id": args.dataset_id})
     report = {
         "dataset_id": args.dataset_id,
         "steps": dataset.total_steps,
         "only_successful": args.only_successful,
+        "features": list(args.features),
+        "arm_noise": recorded.get("arm_noise"),
         "losses": losses,
         "train_s": train_s,
         "demonstrator_success_rate": recorded.get("success_rate"),

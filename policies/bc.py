@@ -7,12 +7,22 @@ targets would let the net learn "stay where you are", since the target always si
 state), the gripper part as an intent (closed / open) plus the effort of a closed grip; a closed
 intent is sent with the demonstrations' own closed stroke, so a small regression error never turns
 "hold" into "open" for the reflex. A BC bundle folder holds ``bc_model.pt`` (state dict) and
-``bc_spec.json`` (env config, action bounds, codec, network sizes).
+``bc_spec.json`` (env config, action bounds, codec, features, network sizes).
+
+What the network sees is a choice (``features``), and the default is deliberately narrow: the
+measured joints and the phase. The demonstrators are "haptic-free" (the reflex owns the grip), so
+their actions do not depend on the gripper reading, the proxies or the images; given those inputs
+a cloned policy latches on to them instead (copycat: the measured opening predicts the next grip
+intent, so the clone never closes; the measured joints predict the next target, so the arm runs
+off). Feeding the joints works only with demonstrations recorded with arm noise (DART,
+:func:`policies.demos.record_demonstrations`), whose labels say how to come back. docs/learning.md
+has the measured ablation.
 """
 
 from __future__ import annotations
 
 import json
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -20,6 +30,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from .demos import dataset_summary
 from .learning_env import LearningEnvConfig
 from .observations import PolicyObservation
 
@@ -36,14 +47,33 @@ ERR_ARM_MODE = "arm_mode={mode!r}: choose one of {choices}"
 ERR_BC_ARGS = "epochs and batch_size must be positive integers; got epochs={epochs!r}, batch_size={batch!r}"
 
 VECTOR_KEYS = ("arm_qpos", "gripper", "phase", "proxies")
+FEATURES = (*VECTOR_KEYS, "tactile")
+DEFAULT_FEATURES = ("arm_qpos", "phase")
+LEGACY_FEATURES = FEATURES
+"""What a bundle written before ``features`` existed was trained on (everything the dataset had)."""
+WARN_COPYCAT = (
+    "cloning from the measured joints on demonstrations recorded without arm noise: the clone learns to "
+    "copy the joints it reads (copycat) and drifts off the demonstrated path; record with "
+    "examples/record_demos.py --arm-noise-rad 0.025 (DART), or train on features=('phase',)"
+)
+ERR_FEATURES = (
+    "BC features {features!r}: choose a non-empty subset of {choices}, each present in the dataset's "
+    "observations ({keys})"
+)
 
 
 class BCNet(nn.Module):
     """CNN over (2, h, w) uint8 tactile (optional) + MLP over the vector features -> tanh action."""
 
-    def __init__(self, vector_dim: int, tactile_shape: tuple[int, int, int] | None, hidden: int = 128) -> None:
+    def __init__(self, vector_dim: int, tactile_shape: tuple[int, int, int] | None, hidden: int = 128,
+                 features: tuple[str, ...] = LEGACY_FEATURES) -> None:
         super().__init__()
+        self.features = tuple(features)
         self.tactile_shape = tactile_shape
+        # Standardised inputs (set from the dataset by train_bc, saved in the state dict): raw joint
+        # angles, a 0-1 phase and log-compressed proxies differ in scale by 10x or more.
+        self.register_buffer("vec_mean", torch.zeros(vector_dim))
+        self.register_buffer("vec_std", torch.ones(vector_dim))
         feat = vector_dim
         if tactile_shape is not None:
             c, h, w = tactile_shape
@@ -61,15 +91,24 @@ class BCNet(nn.Module):
         )
 
     def forward(self, vec: torch.Tensor, tactile: torch.Tensor | None = None) -> torch.Tensor:
-        parts = [vec]
+        parts = [(vec - self.vec_mean) / self.vec_std]
         if self.tactile_shape is not None:
             parts.append(self.cnn(tactile.float() / 255.0))
         return self.head(torch.cat(parts, dim=1))
 
 
-def _vector(obs: dict[str, np.ndarray]) -> np.ndarray:
-    """Concatenate the vector features in a fixed order (batch axis first)."""
-    return np.concatenate([np.asarray(obs[k], np.float32) for k in VECTOR_KEYS if k in obs], axis=-1)
+def _vector(obs: dict[str, np.ndarray], features: tuple[str, ...]) -> np.ndarray:
+    """Concatenate the chosen vector features in a fixed order (batch axis first)."""
+    return np.concatenate([np.asarray(obs[k], np.float32) for k in VECTOR_KEYS if k in features and k in obs], axis=-1)
+
+
+def check_features(features: tuple[str, ...] | list[str], obs_keys) -> tuple[str, ...]:
+    """The features as a tuple, after checking each is known and observed (and one is a vector)."""
+    feats = tuple(features)
+    keys = sorted(obs_keys)
+    if not feats or any(f not in FEATURES or f not in keys for f in feats) or not set(feats) & set(VECTOR_KEYS):
+        raise ValueError(ERR_FEATURES.format(features=feats, choices=FEATURES, keys=keys))
+    return feats
 
 
 class BCActionCodec:
@@ -130,13 +169,18 @@ class BCActionCodec:
                    d.get("arm_mode", "offset"), d.get("arm_centre"))
 
 
+def _recorded_arm_noise(dataset: Any) -> float:
+    return float((dataset_summary(dataset).get("arm_noise") or {}).get("std_rad", 0.0))
+
+
 def dataset_arrays(
-    dataset: Any, only_successful: bool = False
+    dataset: Any, only_successful: bool = False, features: tuple[str, ...] = FEATURES
 ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray, np.ndarray]:
     """(vector features, tactile or None, env actions, arm_qpos) of the steps of a Minari dataset.
 
     ``only_successful`` keeps the episodes whose last step reports ``is_success`` (imitate the pours
-    that worked, not the demonstrations the reflex could not save).
+    that worked, not the demonstrations the reflex could not save). ``features`` that the dataset
+    does not observe are left out.
     """
     vecs, tacs, acts, qs = [], [], [], []
     for ep in dataset.iterate_episodes():
@@ -144,8 +188,8 @@ def dataset_arrays(
             continue
         n = len(ep.actions)
         obs = {k: np.asarray(v)[:n] for k, v in ep.observations.items()}  # obs has n+1 entries
-        vecs.append(_vector(obs))
-        if "tactile" in obs:
+        vecs.append(_vector(obs, features))
+        if "tactile" in obs and "tactile" in features:
             tacs.append(obs["tactile"])
         acts.append(np.asarray(ep.actions, np.float32))
         qs.append(np.asarray(obs["arm_qpos"], np.float64))
@@ -163,17 +207,24 @@ def train_bc(
     seed: int = 0,
     only_successful: bool = False,
     arm_mode: str = "absolute",
+    features: tuple[str, ...] = DEFAULT_FEATURES,
 ) -> tuple[BCNet, BCActionCodec, list[float]]:
-    """Fit a :class:`BCNet` to the dataset; returns the net, its action codec and each epoch's mean loss."""
+    """Fit a :class:`BCNet` to the dataset; returns the net (``net.features`` says what it reads),
+    its action codec and each epoch's mean loss."""
     if not (isinstance(epochs, int) and epochs > 0 and isinstance(batch_size, int) and batch_size > 0):
         raise ValueError(ERR_BC_ARGS.format(epochs=epochs, batch=batch_size))
+    features = check_features(features, dataset.observation_space.spaces)
+    if "arm_qpos" in features and not _recorded_arm_noise(dataset):
+        warnings.warn(WARN_COPYCAT, stacklevel=2)
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
-    vec, tac, act, qpos = dataset_arrays(dataset, only_successful)
+    vec, tac, act, qpos = dataset_arrays(dataset, only_successful, features)
     space = dataset.action_space
     codec = BCActionCodec.fit(act, qpos, space.low, space.high, arm_mode)
     target = codec.encode(act, qpos)
-    net = BCNet(vec.shape[1], tuple(tac.shape[1:]) if tac is not None else None)
+    net = BCNet(vec.shape[1], tuple(tac.shape[1:]) if tac is not None else None, features=features)
+    net.vec_mean.copy_(torch.from_numpy(vec.mean(axis=0)))
+    net.vec_std.copy_(torch.from_numpy(vec.std(axis=0) + 1e-3))  # + floor: a constant feature stays 0
     opt = torch.optim.Adam(net.parameters(), lr=lr)
     vec_t, tgt_t = torch.from_numpy(vec), torch.from_numpy(target)
     tac_t = torch.from_numpy(tac) if tac is not None else None
@@ -204,6 +255,7 @@ def save_bc_bundle(
         "codec": codec.to_dict(),
         "vector_dim": net.head[0].in_features - (32 * 3 * 4 if net.tactile_shape else 0),
         "tactile_shape": list(net.tactile_shape) if net.tactile_shape else None,
+        "features": list(net.features),
         "extra": extra or {},
     }
     (folder / BC_SPEC_FILE).write_text(json.dumps(spec, indent=2, default=float))
@@ -221,8 +273,13 @@ class BCPolicy:
         self.spec = json.loads((folder / BC_SPEC_FILE).read_text())
         self.config = LearningEnvConfig.from_dict(self.spec["env_config"])
         shape = tuple(self.spec["tactile_shape"]) if self.spec["tactile_shape"] else None
-        self.net = BCNet(self.spec["vector_dim"], shape)
-        self.net.load_state_dict(torch.load(folder / BC_MODEL_FILE, weights_only=True))
+        features = tuple(self.spec.get("features", LEGACY_FEATURES))
+        self.net = BCNet(self.spec["vector_dim"], shape, features=features)
+        state = torch.load(folder / BC_MODEL_FILE, weights_only=True)
+        # a bundle from before input standardisation lacks its buffers: identity, as it was trained
+        missing, unexpected = self.net.load_state_dict(state, strict=False)
+        if unexpected or set(missing) - {"vec_mean", "vec_std"}:
+            raise ValueError(ERR_BC_BUNDLE.format(path=folder, missing=sorted(set(missing) | set(unexpected))))
         self.net.eval()
         self.codec = BCActionCodec.from_dict(self.spec["codec"])
         self._features: PolicyObservation | None = None
@@ -235,7 +292,7 @@ class BCPolicy:
         if self._features is None:
             self._features = PolicyObservation.for_observation(obs, self.config.obs_mode, self.config.horizon_steps)
         feats = self._features(obs, info, self._step)
-        vec = torch.from_numpy(_vector(feats)[None])
+        vec = torch.from_numpy(_vector(feats, self.net.features)[None])
         tac = torch.from_numpy(np.asarray(feats["tactile"])[None]) if "tactile" in feats else None
         with torch.no_grad():
             u = self.net(vec, tac if self.net.tactile_shape else None).numpy()[0]

@@ -39,6 +39,9 @@ ERR_DATASET_MISSING = (
 )
 ERR_DATASET_EXISTS = "dataset {id!r} already exists under {root}; pass overwrite=True (--overwrite) or a new id"
 ERR_EPISODES = "n_episodes must be a positive integer; got {n!r}"
+ERR_ARM_NOISE = (
+    "arm noise must be finite with std >= 0 rad and correlation time > 0 s; got std={std!r}, tau={tau!r}"
+)
 
 
 @contextlib.contextmanager
@@ -157,6 +160,8 @@ def record_demonstrations(
     description: str = "",
     algorithm_name: str = "demonstrator",
     vary: Callable[[np.random.Generator], dict[str, Any]] | None = None,
+    arm_noise_rad: float = 0.0,
+    arm_noise_tau_s: float = 0.5,
 ) -> dict[str, Any]:
     """Run ``n_episodes`` of a demonstrator under the reflex and write a Minari dataset.
 
@@ -166,11 +171,19 @@ def record_demonstrations(
     env kwargs per episode (cup, volume_ml, target_pos, ...: the env is rebuilt for that episode; the
     observation and action spaces must not change). Returns the summary also stored in the dataset
     metadata (per-episode seed, env kwargs and outcome).
+
+    ``arm_noise_rad`` > 0 injects noise into the joint targets that reach the env while the dataset
+    keeps the demonstrator's clean action (DART, Laskey et al. 2017): the demonstrations then visit
+    states off the demonstrator's path and label them with its correction, which a cloned policy
+    needs once its own small errors take it there. The noise is an Ornstein-Uhlenbeck process per
+    joint (stationary std ``arm_noise_rad``, correlation time ``arm_noise_tau_s``), seeded per episode.
     """
     import minari
 
     if not isinstance(n_episodes, int) or n_episodes < 1:
         raise ValueError(ERR_EPISODES.format(n=n_episodes))
+    if not (np.isfinite(arm_noise_rad) and arm_noise_rad >= 0 and np.isfinite(arm_noise_tau_s) and arm_noise_tau_s > 0):
+        raise ValueError(ERR_ARM_NOISE.format(std=arm_noise_rad, tau=arm_noise_tau_s))
     _check_id(dataset_id)
     from tactilereflex_gym.reflex import ReflexParams
 
@@ -192,9 +205,11 @@ def record_demonstrations(
                     collector.reset_done()
                     collector.close()
                 deploy = wrap_reflex(make_base_env(cfg, **kwargs), cfg)
-                observed = PolicyObservationWrapper(deploy, cfg.obs_mode, cfg.horizon_steps)
+                noisy = _ArmTargetNoise(deploy, arm_noise_rad, arm_noise_tau_s, cfg.control_hz)
+                observed = PolicyObservationWrapper(noisy, cfg.obs_mode, cfg.horizon_steps)
                 env = _EndWithDemonstrator(observed)
                 collector = _EpisodeRecorder(env, stored)
+            noisy.rng = np.random.default_rng([ep_seed, 1])
             _, info = collector.reset(seed=ep_seed)
             policy = make_policy(deploy, ep_rng)  # after reset: it may read the episode's scene
             env.policy = policy
@@ -235,12 +250,37 @@ def record_demonstrations(
         summary = {
             "env_config": cfg.to_dict(),
             "reflex_params": params,
+            "arm_noise": {"std_rad": float(arm_noise_rad), "tau_s": float(arm_noise_tau_s)},
             "episodes": episodes,
             "success_rate": float(np.mean([e["success"] for e in episodes])),
         }
         dataset.storage.update_metadata({METADATA_KEY: json.dumps(summary, default=float)})
         collector.close()
     return summary
+
+
+class _ArmTargetNoise(gym.ActionWrapper):
+    """Adds Ornstein-Uhlenbeck noise to the six joint targets (not the gripper) on their way to the env."""
+
+    def __init__(self, env: gym.Env, std_rad: float, tau_s: float, control_hz: float) -> None:
+        super().__init__(env)
+        self.std = float(std_rad)
+        self.decay = float(np.exp(-1.0 / (tau_s * control_hz)))
+        self.rng = np.random.default_rng(0)
+        self._x = np.zeros(6)
+
+    def reset(self, **kwargs):
+        self._x = self.rng.normal(0.0, self.std, 6) if self.std > 0 else np.zeros(6)
+        return self.env.reset(**kwargs)
+
+    def action(self, action):
+        if self.std <= 0:
+            return action
+        self._x = self.decay * self._x + np.sqrt(1.0 - self.decay**2) * self.rng.normal(0.0, self.std, 6)
+        out = np.array(action, dtype=np.float32, copy=True)
+        space = self.action_space
+        out[:6] = np.clip(out[:6] + self._x, space.low[:6], space.high[:6])
+        return out
 
 
 class _EndWithDemonstrator(gym.Wrapper):

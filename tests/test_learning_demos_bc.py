@@ -6,8 +6,9 @@ import numpy as np
 import pytest
 
 from policies import TrajectoryPolicy
-from policies.bc import BCPolicy, dataset_arrays, save_bc_bundle, train_bc
+from policies.bc import ERR_FEATURES, WARN_COPYCAT, BCPolicy, dataset_arrays, save_bc_bundle, train_bc
 from policies.demos import (
+    ERR_ARM_NOISE,
     ERR_DATASET_EXISTS,
     ERR_DATASET_ID,
     dataset_summary,
@@ -72,8 +73,8 @@ def test_tiny_bc_epochs_reduce_the_loss_and_deploy(recorded, tmp_path):
     ds = load_demonstrations(root, DATASET)
     vec, tac, act, qpos = dataset_arrays(ds)
     assert len(vec) == len(act) == len(qpos) == ds.total_steps and tac.shape[1:] == (2, 48, 64)
-    net, codec, losses = train_bc(ds, epochs=4, batch_size=32, seed=0)
-    assert losses[-1] < losses[0]
+    net, codec, losses = train_bc(ds, epochs=4, batch_size=32, seed=0, features=("arm_qpos", "gripper", "phase", "tactile"))
+    assert losses[-1] < losses[0] and net.tactile_shape == (2, 48, 64)
     # the codec round-trips the demonstrated actions (arm exactly, gripper as intent + effort)
     back = np.array([codec.decode(t, q) for t, q in zip(codec.encode(act, qpos), qpos, strict=True)])
     np.testing.assert_allclose(back[:, :6], act[:, :6], atol=1e-5)
@@ -90,6 +91,46 @@ def test_tiny_bc_epochs_reduce_the_loss_and_deploy(recorded, tmp_path):
     policy.reset()
     assert env.action_space.contains(a1)
     np.testing.assert_array_equal(a1, policy.act(obs, info))
+
+
+def test_bc_reads_only_the_features_it_was_trained_on(recorded, tmp_path):
+    root, _ = recorded
+    ds = load_demonstrations(root, DATASET)
+    with pytest.warns(UserWarning) as warned:  # no arm noise in these demonstrations
+        net, codec, _ = train_bc(ds, epochs=1, batch_size=64, seed=0)  # default: joints and phase
+    assert any(str(w.message) == WARN_COPYCAT for w in warned)
+    assert net.features == ("arm_qpos", "phase") and net.tactile_shape is None
+    assert net.head[0].in_features == 6 + 1
+    policy = BCPolicy(save_bc_bundle(tmp_path / "bc", net, codec, CFG))
+    env = make_deploy_env(CFG)
+    obs, info = env.reset(seed=0)
+    a = policy.act(obs, info)
+    policy.reset()
+    # the images and the gripper reading do not reach the network: changing them changes nothing
+    other = dict(obs, tactile=np.full_like(obs["tactile"], 255), gripper=np.zeros_like(obs["gripper"]))
+    np.testing.assert_array_equal(a, policy.act(other, info))
+    for bad in ((), ("proxies",), ("tactile",), ("speed",)):  # empty, not observed, no vector, unknown
+        with pytest.raises(ValueError) as err:
+            train_bc(ds, epochs=1, features=bad)
+        assert str(err.value).startswith(ERR_FEATURES.split("{")[0])
+
+
+def test_arm_noise_perturbs_the_executed_joints_but_stores_the_clean_labels(tmp_path):
+    clean = record_demonstrations(tmp_path, "tactilereflex/stub-clean-v0", CFG, _replay, n_episodes=1, seed=3)
+    noisy = record_demonstrations(tmp_path, "tactilereflex/stub-dart-v0", CFG, _replay, n_episodes=1, seed=3, arm_noise_rad=0.05)
+    assert noisy["arm_noise"] == {"std_rad": 0.05, "tau_s": 0.5} and clean["arm_noise"]["std_rad"] == 0.0
+    ep_c = next(iter(load_demonstrations(tmp_path, "tactilereflex/stub-clean-v0").iterate_episodes()))
+    ep_n = next(iter(load_demonstrations(tmp_path, "tactilereflex/stub-dart-v0").iterate_episodes()))
+    n = min(len(ep_c.actions), len(ep_n.actions))
+    # labels: the demonstrator's own actions, identical with and without noise
+    np.testing.assert_array_equal(ep_c.actions[:n], ep_n.actions[:n])
+    # the arm went elsewhere: the measured joints differ by about the noise
+    dq = np.asarray(ep_n.observations["arm_qpos"][1:n]) - np.asarray(ep_c.observations["arm_qpos"][1:n])
+    assert 0.01 < float(np.sqrt(np.mean(dq**2))) < 0.2
+    for bad in ({"arm_noise_rad": -0.1}, {"arm_noise_rad": float("nan")}, {"arm_noise_tau_s": 0.0}):
+        with pytest.raises(ValueError) as err:
+            record_demonstrations(tmp_path, "tactilereflex/stub-bad-v0", CFG, _replay, n_episodes=1, **bad)
+        assert str(err.value).startswith(ERR_ARM_NOISE.split("{")[0])
 
 
 def _codec_data(n=50, seed=0):
