@@ -12,13 +12,13 @@ import pytest
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 
 
-def _run(script: str, *argv: str) -> None:
+def _run(script: str, *argv: str, code: int = 0) -> None:
     old = sys.argv
     sys.argv = [script, *argv]
     try:
         with pytest.raises(SystemExit) as exc:
             runpy.run_path(str(EXAMPLES / script), run_name="__main__")
-        assert exc.value.code == 0
+        assert exc.value.code == code
     finally:
         sys.argv = old
 
@@ -32,6 +32,18 @@ def test_record_then_bc(tmp_path, capsys):
          "--eval-episodes", "1", "--out", str(tmp_path / "bc"))  # fmt: skip
     report = json.loads((tmp_path / "bc" / "bc_report.json").read_text())
     assert len(report["losses"]) == 1 and 0.0 <= report["eval"]["success_rate"] <= 1.0
+    assert report["features"] == ["arm_qpos", "phase"] and report["arm_noise"]["std_rad"] == 0.025
+    capsys.readouterr()
+    # evaluation only, on other env kwargs, with the reflex off
+    _run("train_bc.py", "--evaluate", str(tmp_path / "bc"), "--eval-episodes", "1", "--reflex", "off",
+         "--eval-env-kwargs", '{"episode_s": 2.0}')  # fmt: skip
+    out = capsys.readouterr().out
+    assert "reflex off, env {'episode_s': 2.0}" in out and "BC evaluation (1 episodes" in out
+    _run("train_bc.py", "--evaluate", str(tmp_path / "missing"), code=2)
+    from policies.bc import BC_MODEL_FILE, BC_SPEC_FILE, ERR_BC_BUNDLE
+
+    missing = ERR_BC_BUNDLE.format(path=tmp_path / "missing", missing=[BC_MODEL_FILE, BC_SPEC_FILE])
+    assert missing in capsys.readouterr().err
 
 
 def test_train_pour_cli_and_compare(tmp_path, capsys):
