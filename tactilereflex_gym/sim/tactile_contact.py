@@ -11,6 +11,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from tactilereflex_gym.sim.contact_forces import contact_forces
 from tactilereflex_gym.sim.conventions import (
     GEL_CROWN_RADIUS,
     GEL_FLAT_HALF_LEN,
@@ -100,19 +101,13 @@ class PadContactProbe:
                          | ((g[:, 1] == pad) & self.object_geom[g[:, 0]]))[0]
         if sel.size == 0:
             return 0.0, np.zeros(2), 0.0
-        forces, torques, points = [], [], []
-        for i in sel:
-            c = data.contact[i]
-            mujoco.mj_contactForce(m, data, int(i), self._f6)
-            frame = c.frame.reshape(3, 3)
-            # mj_contactForce is the force of geom1 on geom2 in the contact frame
-            sign = 1.0 if c.geom2 == pad else -1.0
-            forces.append(sign * (frame.T @ self._f6[:3]))
-            torques.append(sign * (frame.T @ self._f6[3:]))
-            points.append(c.pos.copy())
-        f = np.asarray(forces) @ rot           # site frame, force on the pad
-        tq = np.asarray(torques) @ rot
-        p = (np.asarray(points) - pos) @ rot
+        f6 = contact_forces(m, data, sel)
+        frame_t = data.contact.frame[sel].reshape(-1, 3, 3).transpose(0, 2, 1)
+        # mj_contactForce is the force of geom1 on geom2 in the contact frame
+        sign = np.where(g[sel, 1] == pad, 1.0, -1.0)[:, None]
+        f = (sign * (frame_t @ f6[:, :3, None])[..., 0]) @ rot   # site frame, force on the pad
+        tq = (sign * (frame_t @ f6[:, 3:, None])[..., 0]) @ rot
+        p = (data.contact.pos[sel] - pos) @ rot
         fn_each = np.maximum(-f[:, 2], 0.0)    # the object pushes the gel towards -z
         fn = float(fn_each.sum())
         if fn <= 0.0 or not np.isfinite(fn):
@@ -138,13 +133,14 @@ class PadContactProbe:
         mujoco.mj_multiRay(m, data, pnt, vec.ravel(), self.geomgroup, 1, -1, self._geomid, self._dist,
                            None, self.nray, (self.h + self.cutoff) * 2.0)
         dist = self._dist
-        hit = (self._geomid >= 0) & (dist >= 0)
+        hit = np.flatnonzero((self._geomid >= 0) & (dist >= 0))
+        gap_hit = (dist[hit] - 1.0) * self.h + self.crown_sag[hit]
+        near = gap_hit <= self.cutoff
+        hit, gap_hit = hit[near], gap_hit[near]
         gap = np.full(self.nray, np.inf)
-        gap[hit] = (dist[hit] - 1.0) * self.h + self.crown_sag[hit]
-        hit &= gap <= self.cutoff
-        gap[~hit] = np.inf
+        gap[hit] = gap_hit
         surf = np.full((self.nray, 2), np.nan)
-        if hit.any():
+        if hit.size:
             points = pnt + dist[hit, None] * vec[hit]
             surf[hit] = self._surface_coords(data, self._geomid[hit], points, rot[:, 2])
         return PadContact(fn=fn, ft=ft, tz=tz, gap=gap.reshape(self.ny, self.nx),

@@ -19,6 +19,7 @@ import numpy as np
 
 from tactilereflex_gym.sim import conventions as cv
 from tactilereflex_gym.sim import scene
+from tactilereflex_gym.sim.contact_forces import contact_forces
 from tactilereflex_gym.sim.cup import CupSpec, cup_spec
 from tactilereflex_gym.sim.liquid import LiquidModel
 from tactilereflex_gym.sim.piper_arm import JOINT_NAMES
@@ -54,6 +55,16 @@ def _finite(x) -> bool:
     return bool(np.all(np.isfinite(np.asarray(x, dtype=float))))
 
 
+def _clip(x: float, lo: float, hi: float) -> float:
+    """``float(np.clip(x, lo, hi))`` for a scalar (NaN passes through, as with np.clip)."""
+    return min(max(x, lo), hi)
+
+
+def _sign(x: float) -> float:
+    """``np.sign`` of a scalar (NaN for NaN)."""
+    return (x > 0.0) - (x < 0.0) if x == x else math.nan
+
+
 class SimWorld:
     """The MuJoCo scene of one episode family (one cup type); ``reset`` starts a new episode."""
 
@@ -83,7 +94,7 @@ class SimWorld:
         self._arm_dadr = np.array([m.jnt_dofadr[m.joint(n).id] for n in JOINT_NAMES])
         self._support_mocap = m.body_mocapid[m.body(cv.SUPPORT_BODY).id]
         self._stroke_tendon = m.tendon(cv.STROKE_TENDON).id
-        self._object_geoms = {i for i in range(m.ngeom) if m.geom_bodyid[i] in self._cup_subtree()}
+        self._object_mask = np.isin(m.geom_bodyid, sorted(self._cup_subtree()))  # per geom: part of the cup
         self._plastic_joints = [
             m.joint(f"wall_{s}_plastic").id for s in cv.SENSOR_SIDES if _has_joint(m, f"wall_{s}_plastic")
         ]
@@ -170,8 +181,9 @@ class SimWorld:
         self.model.actuator_forcerange[self._grip_act] = (-fmax, fmax)
         self._apply_servo()
 
+    # The servo runs once per chunk of substeps: scalar math, not numpy (same values, a few us less).
     def _apply_servo(self) -> None:
-        self.data.ctrl[self._grip_act] = float(np.clip(self.stroke_cmd + self._servo_i, 0.0, 0.07))
+        self.data.ctrl[self._grip_act] = _clip(self.stroke_cmd + self._servo_i, 0.0, 0.07)
 
     def _integrate_servo(self, dt: float) -> None:
         d = self.data
@@ -179,9 +191,9 @@ class SimWorld:
         fmax = self.effort_cmd * scene.EFFORT_TO_FORCE
         force = float(d.actuator_force[self._grip_act])
         # Anti-windup: stop integrating while the force is at its effort limit in that direction.
-        saturated = fmax <= 0.0 or (abs(force) >= 0.98 * fmax and np.sign(force) == np.sign(err))
+        saturated = fmax <= 0.0 or (abs(force) >= 0.98 * fmax and _sign(force) == _sign(err))
         if not saturated:
-            self._servo_i = float(np.clip(self._servo_i + SERVO_KI * err * dt, -SERVO_I_LIMIT, SERVO_I_LIMIT))
+            self._servo_i = _clip(self._servo_i + SERVO_KI * err * dt, -SERVO_I_LIMIT, SERVO_I_LIMIT)
         self._apply_servo()
 
     def set_arm_target(self, q: np.ndarray) -> None:
@@ -200,9 +212,10 @@ class SimWorld:
     def step(self, duration: float) -> dict:
         """Advance ``duration`` s (rounded to whole physics steps); returns the privileged state."""
         m, d = self.model, self.data
-        n = max(1, int(round(duration / m.opt.timestep)))
+        timestep = m.opt.timestep
+        n = max(1, int(round(duration / timestep)))
         q0 = d.ctrl[self._arm_act].copy()
-        q1 = self.arm_target
+        dq = self.arm_target - q0
         done = 0
         self._prev_rel = self._cup_in_gripper()
         while done < n and not self.unstable:
@@ -210,18 +223,18 @@ class SimWorld:
             a = (done + k) / n
             # First-order hold of the arm target over the control period (smooth like a real
             # joint trajectory streamed at the control rate).
-            d.ctrl[self._arm_act] = q0 + a * (q1 - q0)
+            d.ctrl[self._arm_act] = q0 + a * dq
             self._apply_external(self.time)
             self._move_support()
             mujoco.mj_step(m, d, nstep=k)
             done += k
-            self.time += k * m.opt.timestep
-            self._integrate_servo(k * m.opt.timestep)
-            self._update_liquid(k * m.opt.timestep)
+            self.time += k * timestep
+            self._integrate_servo(k * timestep)
+            self._update_liquid(k * timestep)
             if not (math.isfinite(d.qvel.sum()) and math.isfinite(d.qpos.sum())):
                 break
         self._check_stability()
-        self.last = self._measure(dt=n * m.opt.timestep)
+        self.last = self._measure(dt=n * timestep)
         return self.last
 
     def _apply_external(self, t: float) -> None:
@@ -270,7 +283,8 @@ class SimWorld:
         # MuJoCo resets the state itself after a bad qpos/qvel/qacc and counts a warning: the
         # counters, not only the (already reset) state, say the episode went unstable.
         d = self.data
-        bad = [w for w in _BAD_WARNINGS if d.warning[w].number > 0]
+        counts = d.warning.number
+        bad = [w for w in _BAD_WARNINGS if counts[w] > 0]
         if bad or not (_finite(d.qpos) and _finite(d.qvel)):
             self.unstable = True
             self.unstable_reason = "MuJoCo warning " + ",".join(str(w) for w in bad) if bad else "NaN state"
@@ -309,19 +323,20 @@ class SimWorld:
         out_cop = np.zeros((2, 2))
         if d.ncon == 0:
             return fn, np.zeros(2), out_cop
-        g1 = d.contact.geom1
-        g2 = d.contact.geom2
-        f6 = np.zeros(6)
-        for i, g in enumerate(self._pad_geoms):
-            for k in np.flatnonzero((g1 == g) | (g2 == g)):
-                other = int(g2[k]) if g1[k] == g else int(g1[k])
-                if other not in self._object_geoms:
-                    continue
-                mujoco.mj_contactForce(m, d, int(k), f6)
-                frame = d.contact.frame[k].reshape(3, 3)  # rows: normal, tangent1, tangent2 (world)
-                fn[i] += f6[0]
-                ft[i] += f6[1] * frame[1] + f6[2] * frame[2]
-                cop[i] += f6[0] * d.contact.pos[k]
+        g = d.contact.geom[:d.ncon]
+        for i, pad in enumerate(self._pad_geoms):
+            is1, is2 = g[:, 0] == pad, g[:, 1] == pad
+            ks = np.flatnonzero((is1 | is2) & self._object_mask[np.where(is1, g[:, 1], g[:, 0])])
+            if ks.size == 0:
+                continue
+            f6 = contact_forces(m, d, ks)
+            frame = d.contact.frame[ks]  # rows of each 3x3: normal, tangent1, tangent2 (world)
+            tangential = f6[:, 1:2] * frame[:, 3:6] + f6[:, 2:3] * frame[:, 6:9]
+            weighted = f6[:, 0:1] * d.contact.pos[ks]
+            for k in range(ks.size):  # contact by contact: numpy's sum would reorder the additions
+                fn[i] += f6[k, 0]
+                ft[i] += tangential[k]
+                cop[i] += weighted[k]
         for i, s in enumerate(self._tactile_sites):
             if fn[i] > 1e-6:
                 R = d.site_xmat[s].reshape(3, 3)
