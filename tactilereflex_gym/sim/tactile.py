@@ -137,7 +137,7 @@ class TactileSensorModel:
 
     def _up(self, grid: np.ndarray, roi: tuple[int, int, int, int], extrapolate: bool) -> np.ndarray:
         """Bilinear upsampling of grid cells ``roi`` = (row0, row1, col0, col1) to full resolution
-        (``grid`` is (ny, nx) or (ny, nx, channels)).
+        (``grid`` is (ny, nx) or (ny, nx, channels)); a view, not necessarily contiguous.
 
         The border is padded by one node (linear extrapolation or replication) so that edge pixels
         interpolate instead of clamping; integer cell sizes keep node centres exact.
@@ -154,7 +154,7 @@ class TactileSensorModel:
         r0, r1, c0, c1 = roi
         sub = g[r0:r1 + 2, c0:c1 + 2]
         big = cv2.resize(sub, ((c1 - c0 + 2) * self.cx, (r1 - r0 + 2) * self.cy), interpolation=cv2.INTER_LINEAR)
-        return np.ascontiguousarray(big[self.cy:self.cy + (r1 - r0) * self.cy, self.cx:self.cx + (c1 - c0) * self.cx])
+        return big[self.cy:self.cy + (r1 - r0) * self.cy, self.cx:self.cx + (c1 - c0) * self.cx]
 
     def _pixels(self, roi: tuple[int, int, int, int]) -> tuple[slice, slice]:
         r0, r1, c0, c1 = roi
@@ -162,20 +162,18 @@ class TactileSensorModel:
 
     @staticmethod
     def _bbox(mask: np.ndarray) -> tuple[int, int, int, int]:
-        rows = np.flatnonzero(mask.any(1))
-        cols = np.flatnonzero(mask.any(0))
-        return int(rows[0]), int(rows[-1]) + 1, int(cols[0]), int(cols[-1]) + 1
+        """(row0, row1, col0, col1) of the true cells of a non-empty boolean mask."""
+        x, y, w, h = cv2.boundingRect(mask.view(np.uint8))
+        return y, y + h, x, x + w
 
     def _depth(self, c: PadContact) -> np.ndarray:
         p = self.params
-        hit = np.isfinite(c.gap)
-        if not (c.fn > 0 and hit.any()):
+        closest = float(c.gap.min())   # misses are +inf (NaN gaps are rejected before)
+        if not (c.fn > 0 and math.isfinite(closest)):
             return np.zeros((self.ny, self.nx), np.float32)
         delta = min(p.max_indent_m, p.indent_gain_m * c.fn ** p.indent_exponent)
-        gap = np.where(hit, c.gap, np.inf)
-        depth = np.clip(delta - (gap - gap[hit].min()), 0.0, None)
-        depth[~hit] = 0.0
-        return depth.astype(np.float32)
+        # a miss gives delta - inf = -inf, clamped to 0 like every cell beyond the indentation
+        return np.maximum(delta - (c.gap - closest), 0.0).astype(np.float32)
 
     def _play(self, c: PadContact, side: int, contact: bool) -> tuple[np.ndarray, float]:
         """Tangential load and twist the gel shows: play operators on the contact loads, then the
@@ -194,7 +192,7 @@ class TactileSensorModel:
             state = c.ft - gap * (p.shear_hysteresis_n / norm)
         self._load_state[side] = state
         tw = self._twist_state[side]
-        tw = float(np.clip(tw, c.tz - p.twist_hysteresis_nm, c.tz + p.twist_hysteresis_nm))
+        tw = min(max(tw, c.tz - p.twist_hysteresis_nm), c.tz + p.twist_hysteresis_nm)
         self._twist_state[side] = tw
         a = self._lag
         self._gel_load[side] = self._gel_load[side] + a * (state - self._gel_load[side])
@@ -254,9 +252,9 @@ class TactileSensorModel:
         theta = p.twist_compliance_rad_per_nm * tz
         sx, sy = (float(v) for v in ft * p.shear_compliance_m_per_n * self.px_per_m)
         u = np.empty((self.ny, self.nx, 2), np.float32)
-        u[..., 0] = wgt * (sx + jx - theta * (self.gpy - cyp))
-        u[..., 1] = wgt * (sy + jy + theta * (self.gpx - cxp))
         ux, uy = u[..., 0], u[..., 1]
+        np.multiply(wgt, sx + jx - theta * (self.gpy - cyp), out=ux)
+        np.multiply(wgt, sy + jy + theta * (self.gpx - cxp), out=uy)
 
         img = self.gels_v[side].copy()
         roi = self._bbox(wgt > 0.02)
@@ -266,7 +264,9 @@ class TactileSensorModel:
         img[rs, cs] = cv2.remap(self.gels_v[side], maps, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
         croi = self._bbox(depth > 0)
         rs, cs = self._pixels(croi)
-        img[rs, cs] += self._contact_layer(c, depth, ux, uy, side, croi) * self.vignette[rs, cs]
+        layer = self._contact_layer(c, depth, ux, uy, side, croi)
+        layer *= self.vignette[rs, cs]
+        img[rs, cs] += layer
         return cv2.addWeighted(img, gain, noise, 1.0, 0.0, dtype=cv2.CV_8U)
 
     def _brightness(self, depth: np.ndarray) -> np.ndarray:
@@ -278,7 +278,11 @@ class TactileSensorModel:
         sat = p.depth_saturation_grey
         if sat <= 0:
             return lin
-        return (sat * -np.expm1(-lin / sat)).astype(np.float32)
+        # sat * -expm1(-lin / sat), in place: the sign moves onto sat, which rounds the same
+        out = np.divide(lin, -sat, out=lin)
+        np.expm1(out, out=out)
+        out *= -sat
+        return out
 
     def _contact_layer(self, c: PadContact, depth: np.ndarray, ux: np.ndarray, uy: np.ndarray,
                        side: int, roi: tuple[int, int, int, int]) -> np.ndarray:
@@ -288,16 +292,14 @@ class TactileSensorModel:
         gx_ = cv2.Sobel(depth, cv2.CV_32F, 1, 0, ksize=1, scale=half, borderType=cv2.BORDER_REPLICATE)
         gy_ = cv2.Sobel(depth, cv2.CV_32F, 0, 1, ksize=1, scale=half, borderType=cv2.BORDER_REPLICATE)
         light = (math.cos(p.light_angle_rad), math.sin(p.light_angle_rad))
-        overlay = self._brightness(depth) + p.shading_gain_grey * (gx_ * light[0] + gy_ * light[1])
-        vis = np.clip(depth / p.texture_full_depth_m, 0.0, 1.0)
+        shade = np.empty((self.ny, self.nx, 2), np.float32)   # (overlay, texture visibility)
+        np.add(self._brightness(depth), p.shading_gain_grey * (gx_ * light[0] + gy_ * light[1]), out=shade[..., 0])
+        np.clip(depth / p.texture_full_depth_m, 0.0, 1.0, out=shade[..., 1])
         # the imprint lives on the gel surface, so it is carried by the gel's shear too (this is what
         # moves the centre of pressure when the tangential load changes)
         cell_maps = np.empty((self.ny, self.nx, 2), np.float32)
-        cell_maps[..., 0] = self._cell_ix - ux / self.cx
-        cell_maps[..., 1] = self._cell_iy - uy / self.cy
-        shade = np.empty((self.ny, self.nx, 2), np.float32)
-        shade[..., 0] = overlay
-        shade[..., 1] = vis
+        np.subtract(self._cell_ix, ux / self.cx, out=cell_maps[..., 0])
+        np.subtract(self._cell_iy, uy / self.cy, out=cell_maps[..., 1])
         shade = cv2.remap(shade, cell_maps, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
 
         hit = np.isfinite(c.surf[..., 0]).ravel()
@@ -310,10 +312,14 @@ class TactileSensorModel:
         tex = np.where(hit[:, None], tex, self._affine_design @ coef)
         jac = coef[:2]                                    # d(texel)/d(pixel)
         tmap = np.empty((self.ny, self.nx, 2), np.float32)
-        tmap[..., 0] = tex[:, 0].reshape(self.ny, self.nx) - (jac[0, 0] * ux + jac[1, 0] * uy)
-        tmap[..., 1] = tex[:, 1].reshape(self.ny, self.nx) - (jac[0, 1] * ux + jac[1, 1] * uy)
-        tmap -= np.floor(tmap.reshape(-1, 2).min(axis=0) / TEXTURE_TEXELS) * TEXTURE_TEXELS
-        tex_img = cv2.remap(self.textures[side], self._up(tmap, roi, True), None, cv2.INTER_LINEAR,
-                            borderMode=cv2.BORDER_WRAP)
+        tex = tex.reshape(self.ny, self.nx, 2)
+        np.subtract(tex[..., 0], jac[0, 0] * ux + jac[1, 0] * uy, out=tmap[..., 0])
+        np.subtract(tex[..., 1], jac[0, 1] * ux + jac[1, 1] * uy, out=tmap[..., 1])
+        lowest = np.array([tmap[..., 0].min(), tmap[..., 1].min()], np.float32)  # per-channel: a strided min is slow
+        tmap -= np.floor(lowest / TEXTURE_TEXELS) * TEXTURE_TEXELS
+        tex_img = cv2.remap(self.textures[side], np.ascontiguousarray(self._up(tmap, roi, True)), None,
+                            cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP)
         shade = self._up(shade, roi, False)
-        return shade[..., 0] + shade[..., 1] * tex_img
+        tex_img *= shade[..., 1]
+        tex_img += shade[..., 0]
+        return tex_img

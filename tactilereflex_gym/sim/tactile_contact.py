@@ -78,7 +78,6 @@ class PadContactProbe:
         self.nray = self.gx.size
         self._geomid = np.zeros(self.nray, np.int32)
         self._dist = np.zeros(self.nray, np.float64)
-        self._f6 = np.zeros(6)
 
     def _id(self, kind: mujoco.mjtObj, name: str, label: str) -> int:
         i = mujoco.mj_name2id(self.model, kind, name)

@@ -74,7 +74,7 @@ class NoiseBank:
 
     def draw(self, rng: np.random.Generator) -> np.ndarray:
         """A noise frame (a view) from a different bank entry than the previous draw."""
-        k, oy, ox = (int(v) for v in rng.integers(self._highs))
+        k, oy, ox = rng.integers(self._highs).tolist()
         k = k if k < self._last or self._last < 0 else k + 1
         self._last = k
         return self.bank[k, oy:oy + self.h, ox:ox + self.w]
