@@ -58,6 +58,16 @@ def _grid_for(pixels: int, requested: int) -> int:
     return n
 
 
+def _solve_sym3(a00: float, a01: float, a02: float, a11: float, a12: float, a22: float,
+                b: np.ndarray) -> np.ndarray:
+    """x with A x = b for the symmetric positive definite 3x3 A = [[a00, a01, a02], [., a11, a12],
+    [., ., a22]] (b: (3, k)), by the adjugate: np.linalg.solve costs tens of microseconds here."""
+    c00, c01, c02 = a11 * a22 - a12 * a12, a02 * a12 - a01 * a22, a01 * a12 - a02 * a11
+    c11, c12, c22 = a00 * a22 - a02 * a02, a01 * a02 - a00 * a12, a00 * a11 - a01 * a01
+    det = a00 * c00 + a01 * c01 + a02 * c02
+    return np.array([[c00, c01, c02], [c01, c11, c12], [c02, c12, c22]]) @ b / det
+
+
 class TactileSensorModel:
     """Renders the (left, right) tactile images from the contact state of ``model``/``data``."""
 
@@ -294,7 +304,7 @@ class TactileSensorModel:
         light = (math.cos(p.light_angle_rad), math.sin(p.light_angle_rad))
         shade = np.empty((self.ny, self.nx, 2), np.float32)   # (overlay, texture visibility)
         np.add(self._brightness(depth), p.shading_gain_grey * (gx_ * light[0] + gy_ * light[1]), out=shade[..., 0])
-        np.clip(depth / p.texture_full_depth_m, 0.0, 1.0, out=shade[..., 1])
+        shade[..., 1] = np.clip(depth / p.texture_full_depth_m, 0.0, 1.0)  # (clip into a strided view is slow)
         # the imprint lives on the gel surface, so it is carried by the gel's shear too (this is what
         # moves the centre of pressure when the tangential load changes)
         cell_maps = np.empty((self.ny, self.nx, 2), np.float32)
@@ -302,14 +312,16 @@ class TactileSensorModel:
         np.subtract(self._cell_iy, uy / self.cy, out=cell_maps[..., 1])
         shade = cv2.remap(shade, cell_maps, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
 
-        hit = np.isfinite(c.surf[..., 0]).ravel()
+        hit = np.isfinite(c.surf[..., 0]).reshape(-1, 1)
         tex = c.surf.reshape(-1, 2) / self.texel_m
-        design = self._affine_design[hit]
-        # least-squares affine fit via the 3x3 normal equations (regularised: a line of hits is rank 2)
-        ata = design.T @ design
-        coef = np.linalg.solve(ata + 1e-9 * float(ata[0, 0] + ata[1, 1] + ata[2, 2]) * np.eye(3), design.T @ tex[hit])
+        # least-squares affine fit via the 3x3 normal equations (regularised: a line of hits is rank 2);
+        # the normal matrix holds sums of products of half-integer pixel centres, exact in float64
+        n, sx, sy, sxx, sxy, syy = (hit.ravel().astype(np.float64) @ self._moment_design).tolist()
+        reg = 1e-9 * (sxx + syy + n)
+        rhs = self._affine_design.T @ np.where(hit, tex, 0.0)
+        coef = _solve_sym3(sxx + reg, sxy, sx, syy + reg, sy, n + reg, rhs)
         # misses take the affine fit, so interpolation near the contact edge stays on the surface
-        tex = np.where(hit[:, None], tex, self._affine_design @ coef)
+        tex = np.where(hit, tex, self._affine_design @ coef)
         jac = coef[:2]                                    # d(texel)/d(pixel)
         tmap = np.empty((self.ny, self.nx, 2), np.float32)
         tex = tex.reshape(self.ny, self.nx, 2)
