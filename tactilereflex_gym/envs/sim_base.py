@@ -200,7 +200,7 @@ class TactileReflexSimEnv(gym.Env):
         a = np.asarray(action, dtype=np.float64)
         if a.shape != (8,):
             raise ValueError(ERR_ACTION_SHAPE.format(shape=a.shape))
-        if not np.all(np.isfinite(a)):
+        if not np.isfinite(a).all():
             raise ValueError(ERR_ACTION_NAN.format(action=a.tolist()))
         lo, hi = self.action_space.low.astype(np.float64), self.action_space.high.astype(np.float64)
         clipped = np.clip(a, lo, hi)
@@ -281,7 +281,7 @@ class TactileReflexSimEnv(gym.Env):
         stroke, effort = self.world.gripper_state()
         obs = {
             "arm_qpos": self.world.arm_qpos().astype(np.float32),
-            "gripper": np.array([np.clip(stroke, 0.0, STROKE_MAX_M), np.clip(effort, 0.0, EFFORT_MAX)], np.float32),
+            "gripper": np.array([min(max(stroke, 0.0), STROKE_MAX_M), min(max(effort, 0.0), EFFORT_MAX)], np.float32),
         }
         if self.sensor is not None:
             left, right = self._frames

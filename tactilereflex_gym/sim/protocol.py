@@ -74,9 +74,10 @@ class Protocol:
         """Events acting at ``t`` with their envelope in (0, 1]."""
         out = []
         for ev in self.events:
-            s = _envelope(t, ev.t0, ev.t1, ev.ramp)
-            if s > 0.0:
-                out.append((ev, s))
+            if ev.t0 < t < ev.t1:  # (the envelope is 0 outside; this runs every few physics steps)
+                s = _envelope(t, ev.t0, ev.t1, ev.ramp)
+                if s > 0.0:
+                    out.append((ev, s))
         return out
 
     def force_on(self, ev: ForceEvent, s: float, t: float, point_world: np.ndarray) -> np.ndarray:

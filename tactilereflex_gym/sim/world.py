@@ -370,7 +370,7 @@ class SimWorld:
             self.grasp_ref_axis = None
         drift = 0.0
         if self.grasp_ref_axis is not None:
-            cosang = float(np.clip(np.dot(self.grasp_ref_axis, rel_R[:, 2]), -1.0, 1.0))
+            cosang = _clip(float(np.dot(self.grasp_ref_axis, rel_R[:, 2])), -1.0, 1.0)
             drift = math.degrees(math.acos(cosang))
         pset = self.permanent_set_mm()
         dropped = bool(self.ever_grasped and not touching.any() and np.linalg.norm(rel_p) > DROP_DISTANCE)
