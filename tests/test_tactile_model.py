@@ -246,3 +246,15 @@ def test_non_finite_contact_state_renders_no_contact():
     assert any(WARN_NONFINITE in str(w.message) for w in caught)
     r = rig.proxies.update(left, left, refresh_reference=False)
     assert not r.left.in_contact
+
+
+def test_symmetric_3x3_solve_matches_numpy():
+    from tactilereflex_gym.sim.tactile import _solve_sym3
+
+    rng = np.random.default_rng(0)
+    for _ in range(50):
+        m = rng.standard_normal((3, 3)) * rng.uniform(1, 500)
+        a = m @ m.T + 1e-3 * np.eye(3)
+        b = rng.standard_normal((3, 2))
+        got = _solve_sym3(a[0, 0], a[0, 1], a[0, 2], a[1, 1], a[1, 2], a[2, 2], b)
+        assert np.allclose(got, np.linalg.solve(a, b), rtol=1e-6, atol=1e-12)
