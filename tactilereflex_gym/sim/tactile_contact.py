@@ -11,7 +11,6 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from tactilereflex_gym.sim.contact_forces import contact_forces
 from tactilereflex_gym.sim.conventions import (
     GEL_CROWN_RADIUS,
     GEL_FLAT_HALF_LEN,
@@ -78,6 +77,7 @@ class PadContactProbe:
         self.nray = self.gx.size
         self._geomid = np.zeros(self.nray, np.int32)
         self._dist = np.zeros(self.nray, np.float64)
+        self._f6 = np.zeros(6)
 
     def _id(self, kind: mujoco.mjtObj, name: str, label: str) -> int:
         i = mujoco.mj_name2id(self.model, kind, name)
@@ -100,13 +100,19 @@ class PadContactProbe:
                          | ((g[:, 1] == pad) & self.object_geom[g[:, 0]]))[0]
         if sel.size == 0:
             return 0.0, np.zeros(2), 0.0
-        f6 = contact_forces(m, data, sel)
-        frame_t = data.contact.frame[sel].reshape(-1, 3, 3).transpose(0, 2, 1)
-        # mj_contactForce is the force of geom1 on geom2 in the contact frame
-        sign = np.where(g[sel, 1] == pad, 1.0, -1.0)[:, None]
-        f = (sign * (frame_t @ f6[:, :3, None])[..., 0]) @ rot   # site frame, force on the pad
-        tq = (sign * (frame_t @ f6[:, 3:, None])[..., 0]) @ rot
-        p = (data.contact.pos[sel] - pos) @ rot
+        forces, torques, points = [], [], []
+        for i in sel:
+            c = data.contact[i]
+            mujoco.mj_contactForce(m, data, int(i), self._f6)
+            frame = c.frame.reshape(3, 3)
+            # mj_contactForce is the force of geom1 on geom2 in the contact frame
+            sign = 1.0 if c.geom2 == pad else -1.0
+            forces.append(sign * (frame.T @ self._f6[:3]))
+            torques.append(sign * (frame.T @ self._f6[3:]))
+            points.append(c.pos.copy())
+        f = np.asarray(forces) @ rot           # site frame, force on the pad
+        tq = np.asarray(torques) @ rot
+        p = (np.asarray(points) - pos) @ rot
         fn_each = np.maximum(-f[:, 2], 0.0)    # the object pushes the gel towards -z
         fn = float(fn_each.sum())
         if fn <= 0.0 or not np.isfinite(fn):

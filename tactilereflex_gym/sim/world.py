@@ -19,7 +19,6 @@ import numpy as np
 
 from tactilereflex_gym.sim import conventions as cv
 from tactilereflex_gym.sim import scene
-from tactilereflex_gym.sim.contact_forces import contact_forces
 from tactilereflex_gym.sim.cup import CupSpec, cup_spec
 from tactilereflex_gym.sim.liquid import LiquidModel
 from tactilereflex_gym.sim.piper_arm import JOINT_NAMES
@@ -94,7 +93,7 @@ class SimWorld:
         self._arm_dadr = np.array([m.jnt_dofadr[m.joint(n).id] for n in JOINT_NAMES])
         self._support_mocap = m.body_mocapid[m.body(cv.SUPPORT_BODY).id]
         self._stroke_tendon = m.tendon(cv.STROKE_TENDON).id
-        self._object_mask = np.isin(m.geom_bodyid, sorted(self._cup_subtree()))  # per geom: part of the cup
+        self._object_geoms = {i for i in range(m.ngeom) if m.geom_bodyid[i] in self._cup_subtree()}
         self._plastic_joints = [
             m.joint(f"wall_{s}_plastic").id for s in cv.SENSOR_SIDES if _has_joint(m, f"wall_{s}_plastic")
         ]
@@ -323,20 +322,19 @@ class SimWorld:
         out_cop = np.zeros((2, 2))
         if d.ncon == 0:
             return fn, np.zeros(2), out_cop
-        g = d.contact.geom[:d.ncon]
-        for i, pad in enumerate(self._pad_geoms):
-            is1, is2 = g[:, 0] == pad, g[:, 1] == pad
-            ks = np.flatnonzero((is1 | is2) & self._object_mask[np.where(is1, g[:, 1], g[:, 0])])
-            if ks.size == 0:
-                continue
-            f6 = contact_forces(m, d, ks)
-            frame = d.contact.frame[ks]  # rows of each 3x3: normal, tangent1, tangent2 (world)
-            tangential = f6[:, 1:2] * frame[:, 3:6] + f6[:, 2:3] * frame[:, 6:9]
-            weighted = f6[:, 0:1] * d.contact.pos[ks]
-            for k in range(ks.size):  # contact by contact: numpy's sum would reorder the additions
-                fn[i] += f6[k, 0]
-                ft[i] += tangential[k]
-                cop[i] += weighted[k]
+        g1 = d.contact.geom1
+        g2 = d.contact.geom2
+        f6 = np.zeros(6)
+        for i, g in enumerate(self._pad_geoms):
+            for k in np.flatnonzero((g1 == g) | (g2 == g)):
+                other = int(g2[k]) if g1[k] == g else int(g1[k])
+                if other not in self._object_geoms:
+                    continue
+                mujoco.mj_contactForce(m, d, int(k), f6)
+                frame = d.contact.frame[k].reshape(3, 3)  # rows: normal, tangent1, tangent2 (world)
+                fn[i] += f6[0]
+                ft[i] += f6[1] * frame[1] + f6[2] * frame[2]
+                cop[i] += f6[0] * d.contact.pos[k]
         for i, s in enumerate(self._tactile_sites):
             if fn[i] > 1e-6:
                 R = d.site_xmat[s].reshape(3, 3)
