@@ -138,13 +138,14 @@ class PadContactProbe:
         mujoco.mj_multiRay(m, data, pnt, vec.ravel(), self.geomgroup, 1, -1, self._geomid, self._dist,
                            None, self.nray, (self.h + self.cutoff) * 2.0)
         dist = self._dist
-        hit = (self._geomid >= 0) & (dist >= 0)
+        hit = np.flatnonzero((self._geomid >= 0) & (dist >= 0))
+        gap_hit = (dist[hit] - 1.0) * self.h + self.crown_sag[hit]
+        near = gap_hit <= self.cutoff
+        hit, gap_hit = hit[near], gap_hit[near]
         gap = np.full(self.nray, np.inf)
-        gap[hit] = (dist[hit] - 1.0) * self.h + self.crown_sag[hit]
-        hit &= gap <= self.cutoff
-        gap[~hit] = np.inf
+        gap[hit] = gap_hit
         surf = np.full((self.nray, 2), np.nan)
-        if hit.any():
+        if hit.size:
             points = pnt + dist[hit, None] * vec[hit]
             surf[hit] = self._surface_coords(data, self._geomid[hit], points, rot[:, 2])
         return PadContact(fn=fn, ft=ft, tz=tz, gap=gap.reshape(self.ny, self.nx),

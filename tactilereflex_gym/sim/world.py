@@ -54,6 +54,16 @@ def _finite(x) -> bool:
     return bool(np.all(np.isfinite(np.asarray(x, dtype=float))))
 
 
+def _clip(x: float, lo: float, hi: float) -> float:
+    """``float(np.clip(x, lo, hi))`` for a scalar (NaN passes through, as with np.clip)."""
+    return min(max(x, lo), hi)
+
+
+def _sign(x: float) -> float:
+    """``np.sign`` of a scalar (NaN for NaN)."""
+    return (x > 0.0) - (x < 0.0) if x == x else math.nan
+
+
 class SimWorld:
     """The MuJoCo scene of one episode family (one cup type); ``reset`` starts a new episode."""
 
@@ -170,8 +180,9 @@ class SimWorld:
         self.model.actuator_forcerange[self._grip_act] = (-fmax, fmax)
         self._apply_servo()
 
+    # The servo runs once per chunk of substeps: scalar math, not numpy (same values, a few us less).
     def _apply_servo(self) -> None:
-        self.data.ctrl[self._grip_act] = float(np.clip(self.stroke_cmd + self._servo_i, 0.0, 0.07))
+        self.data.ctrl[self._grip_act] = _clip(self.stroke_cmd + self._servo_i, 0.0, 0.07)
 
     def _integrate_servo(self, dt: float) -> None:
         d = self.data
@@ -179,9 +190,9 @@ class SimWorld:
         fmax = self.effort_cmd * scene.EFFORT_TO_FORCE
         force = float(d.actuator_force[self._grip_act])
         # Anti-windup: stop integrating while the force is at its effort limit in that direction.
-        saturated = fmax <= 0.0 or (abs(force) >= 0.98 * fmax and np.sign(force) == np.sign(err))
+        saturated = fmax <= 0.0 or (abs(force) >= 0.98 * fmax and _sign(force) == _sign(err))
         if not saturated:
-            self._servo_i = float(np.clip(self._servo_i + SERVO_KI * err * dt, -SERVO_I_LIMIT, SERVO_I_LIMIT))
+            self._servo_i = _clip(self._servo_i + SERVO_KI * err * dt, -SERVO_I_LIMIT, SERVO_I_LIMIT)
         self._apply_servo()
 
     def set_arm_target(self, q: np.ndarray) -> None:
@@ -200,9 +211,10 @@ class SimWorld:
     def step(self, duration: float) -> dict:
         """Advance ``duration`` s (rounded to whole physics steps); returns the privileged state."""
         m, d = self.model, self.data
-        n = max(1, int(round(duration / m.opt.timestep)))
+        timestep = m.opt.timestep
+        n = max(1, int(round(duration / timestep)))
         q0 = d.ctrl[self._arm_act].copy()
-        q1 = self.arm_target
+        dq = self.arm_target - q0
         done = 0
         self._prev_rel = self._cup_in_gripper()
         while done < n and not self.unstable:
@@ -210,18 +222,18 @@ class SimWorld:
             a = (done + k) / n
             # First-order hold of the arm target over the control period (smooth like a real
             # joint trajectory streamed at the control rate).
-            d.ctrl[self._arm_act] = q0 + a * (q1 - q0)
+            d.ctrl[self._arm_act] = q0 + a * dq
             self._apply_external(self.time)
             self._move_support()
             mujoco.mj_step(m, d, nstep=k)
             done += k
-            self.time += k * m.opt.timestep
-            self._integrate_servo(k * m.opt.timestep)
-            self._update_liquid(k * m.opt.timestep)
+            self.time += k * timestep
+            self._integrate_servo(k * timestep)
+            self._update_liquid(k * timestep)
             if not (math.isfinite(d.qvel.sum()) and math.isfinite(d.qpos.sum())):
                 break
         self._check_stability()
-        self.last = self._measure(dt=n * m.opt.timestep)
+        self.last = self._measure(dt=n * timestep)
         return self.last
 
     def _apply_external(self, t: float) -> None:
@@ -270,7 +282,8 @@ class SimWorld:
         # MuJoCo resets the state itself after a bad qpos/qvel/qacc and counts a warning: the
         # counters, not only the (already reset) state, say the episode went unstable.
         d = self.data
-        bad = [w for w in _BAD_WARNINGS if d.warning[w].number > 0]
+        counts = d.warning.number
+        bad = [w for w in _BAD_WARNINGS if counts[w] > 0]
         if bad or not (_finite(d.qpos) and _finite(d.qvel)):
             self.unstable = True
             self.unstable_reason = "MuJoCo warning " + ",".join(str(w) for w in bad) if bad else "NaN state"
@@ -355,7 +368,7 @@ class SimWorld:
             self.grasp_ref_axis = None
         drift = 0.0
         if self.grasp_ref_axis is not None:
-            cosang = float(np.clip(np.dot(self.grasp_ref_axis, rel_R[:, 2]), -1.0, 1.0))
+            cosang = _clip(float(np.dot(self.grasp_ref_axis, rel_R[:, 2])), -1.0, 1.0)
             drift = math.degrees(math.acos(cosang))
         pset = self.permanent_set_mm()
         dropped = bool(self.ever_grasped and not touching.any() and np.linalg.norm(rel_p) > DROP_DISTANCE)
