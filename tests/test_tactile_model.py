@@ -258,3 +258,34 @@ def test_symmetric_3x3_solve_matches_numpy():
         b = rng.standard_normal((3, 2))
         got = _solve_sym3(a[0, 0], a[0, 1], a[0, 2], a[1, 1], a[1, 2], a[2, 2], b)
         assert np.allclose(got, np.linalg.solve(a, b), rtol=1e-6, atol=1e-12)
+
+
+def test_texture_on_a_cylinder_follows_its_arc_length():
+    # a cup turning about its own axis carries its texture by the arc length it turns, however far
+    # (a flat projection would fold the texture back past a quarter turn)
+    from tactilereflex_gym.sim.tactile_testscene import squeeze
+
+    model, data = build_test_scene()
+    squeeze(model, data, 2.0, 0.3)
+    sensor = TactileSensorModel(model, TactileConfig(width=160, height=120))
+    probe = sensor.probe
+    radius = float(model.geom("cup_wall").size[0])
+    circ = max(1, round(2 * np.pi * radius / probe.period)) * probe.period  # stretched to whole periods
+    adr = model.jnt_qposadr[model.joint("cup_free").id]
+    q0 = data.qpos[adr + 3:adr + 7].copy()
+
+    def centre_coords(angle: float) -> np.ndarray:
+        turn = np.empty(4)
+        mujoco.mju_axisAngle2Quat(turn, np.array([0.0, 0.0, 1.0]), angle)
+        mujoco.mju_mulQuat(data.qpos[adr + 3:adr + 7], q0, turn)
+        mujoco.mj_forward(model, data)
+        surf = probe.read(data)[0].surf
+        return surf[surf.shape[0] // 2, surf.shape[1] // 2]
+
+    start = centre_coords(0.0)
+    assert np.all(np.isfinite(start))
+    for angle in (0.3, 1.2, 2.5):
+        moved = centre_coords(angle) - start
+        # the texture slides by -angle of arc (the surface point under the ray came from behind)
+        assert abs(abs(moved[0]) - angle / (2 * np.pi) * circ) < 1e-4 * circ, angle
+        assert abs(moved[1]) < 1e-9

@@ -29,7 +29,8 @@ ERR_NO_OBJECT = (
     "object in that group so the tactile rays can see it"
 )
 
-_CURVED_GEOMS = (mujoco.mjtGeom.mjGEOM_CYLINDER, mujoco.mjtGeom.mjGEOM_CAPSULE)
+# plain ints: ``np.int32(5) in (enum, ...)`` is False (tuple membership compares enum == int32)
+_CURVED_GEOMS = (int(mujoco.mjtGeom.mjGEOM_CYLINDER), int(mujoco.mjtGeom.mjGEOM_CAPSULE))
 
 
 @dataclass
@@ -161,7 +162,7 @@ class PadContactProbe:
             k = slice(None) if len(groups) == 1 else geoms == g
             gm = data.geom_xmat[g].reshape(3, 3)
             local = (points[k] - data.geom_xpos[g]) @ gm
-            if self.model.geom_type[g] in _CURVED_GEOMS:
+            if int(self.model.geom_type[g]) in _CURVED_GEOMS:
                 # the circumference is stretched to a whole number of texture periods so that the
                 # angle seam is invisible; coordinates are unwrapped around the first hit
                 radius = float(self.model.geom_size[g][0])
