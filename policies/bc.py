@@ -1,10 +1,10 @@
 """Behaviour cloning in torch from a recorded Minari dataset, and the policy that deploys the result.
 
-The network maps the policy observation (tactile images through a small CNN, proprioception and
-phase, or the lowdim proxies) to an encoded action (:class:`BCActionCodec`), trained with
-mean-squared error: the arm part as the joint-target *offset* from the measured joints (absolute
-targets would let the net learn "stay where you are", since the target always sits next to the
-state), the gripper part as an intent (closed / open) plus the effort of a closed grip; a closed
+The network maps features of the policy observation (standardised vectors; tactile images
+through a small CNN) to an encoded action (:class:`BCActionCodec`), trained with mean-squared
+error: the arm part as absolute joint targets scaled to the demonstrated range (``arm_mode=
+"offset"``: their offset from the measured joints, which integrates any bias into a runaway
+joint), the gripper part as an intent (closed / open) plus the effort of a closed grip; a closed
 intent is sent with the demonstrations' own closed stroke, so a small regression error never turns
 "hold" into "open" for the reflex. A BC bundle folder holds ``bc_model.pt`` (state dict) and
 ``bc_spec.json`` (env config, action bounds, codec, features, network sizes).
