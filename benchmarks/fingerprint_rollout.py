@@ -2,7 +2,7 @@
 
 A speed change that claims "same physics, same images" must print the same hashes before and after:
 
-    MUJOCO_GL=egl .venv/bin/python benchmarks/fingerprint_rollout.py [--steps 240]
+    MUJOCO_GL=egl .venv/bin/python benchmarks/fingerprint_rollout.py [--steps 400]
 
 Rollouts: the calibration protocol (scripted squeeze, liftoff, pushes) at 640x480 and 160x120, and
 a pour with the reflex at 160x120 (tilt, pose drift, weight transfer).
@@ -33,7 +33,8 @@ def _update(h: Any, obs: dict, info: dict) -> None:
 
 
 def calibration(size: tuple[int, int], steps: int) -> str:
-    env = gymnasium.make("TactileReflex/CalibrationProtocol-v0",
+    # a 4 s static hold, so that liftoff, pushes and press-releases fall inside the rollout
+    env = gymnasium.make("TactileReflex/CalibrationProtocol-v0", static_hold_s=4.0,
                          tactile=TactileConfig(width=size[0], height=size[1]))
     obs, info = env.reset(seed=0)
     grasp, h = ScriptedGrasp(effort=2500.0), hashlib.sha256()
@@ -68,7 +69,7 @@ def pour(steps: int) -> str:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--steps", type=int, default=240)
+    ap.add_argument("--steps", type=int, default=400)
     args = ap.parse_args()
     register_envs()
     print(f"calibration 640x480 : {calibration((640, 480), args.steps)}")

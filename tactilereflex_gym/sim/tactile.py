@@ -115,9 +115,10 @@ class TactileSensorModel:
         h, w = self.height, self.width
         self.vignette = vignette_gain(h, w, p.vignette)
         self.textures, self.gels_v, self.noise = [], [], []
-        self._load_state = [np.zeros(2), np.zeros(2)]   # per pad: the gel's (ft, tz) after play
+        # per pad, (x, y) tuples: the gel's tangential load after play, and the lagged one it shows
+        self._load_state = [(0.0, 0.0), (0.0, 0.0)]
         self._twist_state = [0.0, 0.0]
-        self._gel_load = [np.zeros(2), np.zeros(2)]     # per pad: the lagged (ft, tz) the gel shows
+        self._gel_load = [(0.0, 0.0), (0.0, 0.0)]
         self._gel_twist = [0.0, 0.0]
         self._last_time: float | None = None
         markers = marker_layer(h, w, p.marker_spacing_m * self.px_per_m, p.marker_radius_m * self.px_per_m)
@@ -176,36 +177,40 @@ class TactileSensorModel:
         x, y, w, h = cv2.boundingRect(mask.view(np.uint8))
         return y, y + h, x, x + w
 
-    def _depth(self, c: PadContact) -> np.ndarray:
+    def _depth(self, c: PadContact, closest: float) -> np.ndarray:
+        """Local indentation per cell (m); ``closest`` is the smallest gap (misses are +inf)."""
         p = self.params
-        closest = float(c.gap.min())   # misses are +inf (NaN gaps are rejected before)
         if not (c.fn > 0 and math.isfinite(closest)):
             return np.zeros((self.ny, self.nx), np.float32)
         delta = min(p.max_indent_m, p.indent_gain_m * c.fn ** p.indent_exponent)
         # a miss gives delta - inf = -inf, clamped to 0 like every cell beyond the indentation
-        return np.maximum(delta - (c.gap - closest), 0.0).astype(np.float32)
+        d = np.subtract(c.gap, closest)
+        np.subtract(delta, d, out=d)
+        return np.maximum(d, 0.0, out=d).astype(np.float32)
 
-    def _play(self, c: PadContact, side: int, contact: bool) -> tuple[np.ndarray, float]:
-        """Tangential load and twist the gel shows: play operators on the contact loads, then the
-        viscoelastic lag; both reset when the pad loses contact."""
+    def _play(self, c: PadContact, side: int, contact: bool) -> tuple[tuple[float, float], float]:
+        """Tangential load (x, y) and twist the gel shows: play operators on the contact loads, then
+        the viscoelastic lag; both reset when the pad loses contact. Scalar math on 2-vectors: the
+        same values as numpy, a few microseconds less."""
         p = self.params
         if not contact:
-            self._load_state[side] = np.zeros(2)
-            self._twist_state[side] = 0.0
-            self._gel_load[side] = np.zeros(2)
-            self._gel_twist[side] = 0.0
-            return self._gel_load[side], 0.0
-        state = self._load_state[side]
-        gap = c.ft - state
-        norm = float(np.hypot(*gap))
+            self._load_state[side] = self._gel_load[side] = (0.0, 0.0)
+            self._twist_state[side] = self._gel_twist[side] = 0.0
+            return (0.0, 0.0), 0.0
+        fx, fy = float(c.ft[0]), float(c.ft[1])
+        sx, sy = self._load_state[side]
+        gx, gy = fx - sx, fy - sy
+        norm = float(np.hypot(gx, gy))
         if norm > p.shear_hysteresis_n:
-            state = c.ft - gap * (p.shear_hysteresis_n / norm)
-        self._load_state[side] = state
+            r = p.shear_hysteresis_n / norm
+            sx, sy = fx - gx * r, fy - gy * r
+        self._load_state[side] = (sx, sy)
         tw = self._twist_state[side]
         tw = min(max(tw, c.tz - p.twist_hysteresis_nm), c.tz + p.twist_hysteresis_nm)
         self._twist_state[side] = tw
         a = self._lag
-        self._gel_load[side] = self._gel_load[side] + a * (state - self._gel_load[side])
+        lx, ly = self._gel_load[side]
+        self._gel_load[side] = (lx + a * (sx - lx), ly + a * (sy - ly))
         self._gel_twist[side] += a * (tw - self._gel_twist[side])
         return self._gel_load[side], self._gel_twist[side]
 
@@ -218,31 +223,36 @@ class TactileSensorModel:
                         [m[4] / total - cx * cy, m[5] / total - cy * cy]])
         return total, float(cx), float(cy), cov
 
-    def _tilt(self, depth: np.ndarray, ft: np.ndarray, fn: float) -> np.ndarray:
+    def _tilt(self, depth: np.ndarray, ft: tuple[float, float], fn: float) -> np.ndarray:
         """Re-weight the depth linearly so its centroid moves by pressure_tilt_m * F_t / F_n."""
         lever = self.params.pressure_tilt_m
         if lever <= 0 or fn <= 0 or not depth.any():
             return depth
         _, cx, cy, cov = self._moments(depth)
-        shift = lever * ft / fn * self.px_per_m                     # full-res px, (x, y)
+        shift = (lever * ft[0] / fn * self.px_per_m, lever * ft[1] / fn * self.px_per_m)  # full-res px
         # 2x2 solve in closed form (np.linalg.solve's overhead is most of the cost at this size)
         a, b, d = cov[0, 0] + 1e-6, cov[0, 1], cov[1, 1] + 1e-6
         det = a * d - b * b
         if not det > 0:
             return depth
-        k = ((d * shift[0] - b * shift[1]) / det, (a * shift[1] - b * shift[0]) / det)
+        factor = np.multiply((d * shift[0] - b * shift[1]) / det, self.gpx - cx, dtype=np.float64)
+        factor += 1.0
+        factor += np.multiply((a * shift[1] - b * shift[0]) / det, self.gpy - cy, dtype=np.float64)
         # clipped: the centre of pressure cannot leave the contact (saturates for large loads)
-        factor = np.clip(1.0 + k[0] * (self.gpx - cx) + k[1] * (self.gpy - cy), 0.0, 2.0)
-        return (depth * factor).astype(np.float32)
+        np.clip(factor, 0.0, 2.0, out=factor)
+        factor *= depth
+        return factor.astype(np.float32)
 
     def _render_pad(self, c: PadContact, side: int) -> np.ndarray:
         p, rng = self.params, self._rng
-        finite = (math.isfinite(c.fn) and np.all(np.isfinite(c.ft)) and math.isfinite(c.tz)
-                  and not np.isnan(c.gap).any())
+        closest = float(c.gap.min())   # NaN if any gap is NaN
+        finite = (math.isfinite(c.fn) and math.isfinite(c.ft[0]) and math.isfinite(c.ft[1])
+                  and math.isfinite(c.tz) and not math.isnan(closest))
         if not finite:
             warnings.warn(WARN_NONFINITE, RuntimeWarning, stacklevel=3)
             c = PadContact(0.0, np.zeros(2), 0.0, np.full_like(c.gap, np.inf), np.full_like(c.surf, np.nan))
-        depth = self._depth(c)
+            closest = math.inf
+        depth = self._depth(c, closest)
         contact = bool(depth.max() > 0)
         ft, tz = self._play(c, side, contact)
         depth = self._tilt(depth, ft, c.fn) if contact else depth
@@ -260,7 +270,7 @@ class TactileSensorModel:
         wgt /= max(float(wgt.max()), 1e-12)
         _, cxp, cyp, _ = self._moments(depth)
         theta = p.twist_compliance_rad_per_nm * tz
-        sx, sy = (float(v) for v in ft * p.shear_compliance_m_per_n * self.px_per_m)
+        sx, sy = (f * p.shear_compliance_m_per_n * self.px_per_m for f in ft)
         u = np.empty((self.ny, self.nx, 2), np.float32)
         ux, uy = u[..., 0], u[..., 1]
         np.multiply(wgt, sx + jx - theta * (self.gpy - cyp), out=ux)
@@ -271,7 +281,7 @@ class TactileSensorModel:
         rs, cs = self._pixels(roi)
         # one 2-channel (x, y) map per remap: half the upsampling calls of separate x/y maps
         maps = self.base_xy[rs, cs] - self._up(u, roi, True)
-        img[rs, cs] = cv2.remap(self.gels_v[side], maps, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
+        cv2.remap(self.gels_v[side], maps, None, cv2.INTER_LINEAR, dst=img[rs, cs], borderMode=cv2.BORDER_REFLECT)
         croi = self._bbox(depth > 0)
         rs, cs = self._pixels(croi)
         layer = self._contact_layer(c, depth, ux, uy, side, croi)
@@ -329,7 +339,7 @@ class TactileSensorModel:
         np.subtract(tex[..., 1], jac[0, 1] * ux + jac[1, 1] * uy, out=tmap[..., 1])
         lowest = np.array([tmap[..., 0].min(), tmap[..., 1].min()], np.float32)  # per-channel: a strided min is slow
         tmap -= np.floor(lowest / TEXTURE_TEXELS) * TEXTURE_TEXELS
-        tex_img = cv2.remap(self.textures[side], np.ascontiguousarray(self._up(tmap, roi, True)), None,
+        tex_img = cv2.remap(self.textures[side], self._up(tmap, roi, True), None,
                             cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP)
         shade = self._up(shade, roi, False)
         tex_img *= shade[..., 1]
