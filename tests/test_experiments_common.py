@@ -85,3 +85,12 @@ def test_calibrated_resolution_reaches_the_sim_env():
     kw = sim_env_kwargs(p, {"randomize": True})
     assert (kw["tactile"].width, kw["tactile"].height) == (320, 240) and kw["randomize"]
     assert "tactile" not in sim_env_kwargs(ReflexParams(source="test"), {})
+
+
+def test_report_paths_are_reproducible_on_another_machine(tmp_path, monkeypatch):
+    assert common.display_path(common.shipped_params_path("soft")) == "tactilereflex_gym/data/calibrated_soft.json"
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "cal").mkdir()
+    assert common.display_path(tmp_path / "cal" / "params.json") == "cal/params.json"
+    outside = tmp_path.parent / "elsewhere.json"
+    assert common.display_path(outside) == str(outside.resolve())

@@ -45,6 +45,17 @@ def shipped_params_path(cup: str) -> Path:
     return Path(str(resources.files("tactilereflex_gym") / "data" / SHIPPED_PARAMS.format(cup=cup)))
 
 
+def display_path(path: str | Path) -> str:
+    """``path`` as a reader can reproduce it: package-relative for the shipped files, cwd-relative
+    when below the working directory, absolute otherwise."""
+    path = Path(path).resolve()
+    for base, prefix in ((Path(str(resources.files("tactilereflex_gym"))).resolve(), "tactilereflex_gym/"),
+                         (Path.cwd().resolve(), "")):
+        if path.is_relative_to(base):
+            return prefix + path.relative_to(base).as_posix()
+    return str(path)
+
+
 def resolve_calibrated_params(cup: str, params_path: str | Path | None = None) -> tuple[ReflexParams, Path]:
     """Load the calibrated thresholds: ``params_path`` when given, else the shipped file for ``cup``.
 

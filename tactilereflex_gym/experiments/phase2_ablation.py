@@ -185,6 +185,6 @@ def run_ablation(
 
 def _table_header(cup: str, trials: int, ppath: Path, wall: float, workers: int) -> str:
     return (
-        f"Cup: {cup}; N = {trials} per config; thresholds from `{ppath}`; "
+        f"Cup: {cup}; N = {trials} per config; thresholds from `{common.display_path(ppath)}`; "
         f"wall time {wall:.0f} s with {workers} worker(s).\n\n"
     )

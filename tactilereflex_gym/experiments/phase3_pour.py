@@ -249,7 +249,7 @@ def run_pour(
     for r in results:
         by_vol.setdefault(float(r.spec.volume_ml), {}).setdefault(r.spec.condition, []).append(r.series)
     header = (
-        f"Cup: {cup}; N = {trials} per condition and volume; thresholds from `{ppath}`; "
+        f"Cup: {cup}; N = {trials} per condition and volume; thresholds from `{common.display_path(ppath)}`; "
         f"wall time {wall:.0f} s with {workers} worker(s).\n\n" + report.params_summary(params) + "\n\n"
     )
     files = {
