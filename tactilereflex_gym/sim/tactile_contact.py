@@ -6,6 +6,7 @@ columns, y = image rows (along gravity when upright), z = gel outward normal.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import mujoco
@@ -101,28 +102,29 @@ class PadContactProbe:
                          | ((g[:, 1] == pad) & self.object_geom[g[:, 0]]))[0]
         if sel.size == 0:
             return 0.0, np.zeros(2), 0.0
-        forces, torques, points = [], [], []
-        for i in sel:
-            c = data.contact[i]
-            mujoco.mj_contactForce(m, data, int(i), self._f6)
-            frame = c.frame.reshape(3, 3)
+        # gathered once: indexing data.contact[i] builds a struct wrapper per contact
+        con = data.contact
+        frames = con.frame[sel].reshape(-1, 3, 3)
+        flip = g[sel, 1] != pad
+        forces, torques = np.empty((sel.size, 3)), np.empty((sel.size, 3))
+        for j, i in enumerate(sel.tolist()):
+            mujoco.mj_contactForce(m, data, i, self._f6)
             # mj_contactForce is the force of geom1 on geom2 in the contact frame
-            sign = 1.0 if c.geom2 == pad else -1.0
-            forces.append(sign * (frame.T @ self._f6[:3]))
-            torques.append(sign * (frame.T @ self._f6[3:]))
-            points.append(c.pos.copy())
-        f = np.asarray(forces) @ rot           # site frame, force on the pad
-        tq = np.asarray(torques) @ rot
-        p = (np.asarray(points) - pos) @ rot
+            sign = -1.0 if flip[j] else 1.0
+            forces[j] = sign * (frames[j].T @ self._f6[:3])
+            torques[j] = sign * (frames[j].T @ self._f6[3:])
+        f = forces @ rot                       # site frame, force on the pad
+        tq = torques @ rot
+        p = (con.pos[sel] - pos) @ rot
         fn_each = np.maximum(-f[:, 2], 0.0)    # the object pushes the gel towards -z
         fn = float(fn_each.sum())
-        if fn <= 0.0 or not np.isfinite(fn):
+        if fn <= 0.0 or not math.isfinite(fn):
             return 0.0, np.zeros(2), 0.0
         centre = (fn_each[:, None] * p).sum(0) / fn
         r = p - centre
         tz = float((r[:, 0] * f[:, 1] - r[:, 1] * f[:, 0]).sum() + tq[:, 2].sum())
         ft = f[:, :2].sum(0)
-        if not (np.all(np.isfinite(ft)) and np.isfinite(tz)):
+        if not (math.isfinite(ft[0]) and math.isfinite(ft[1]) and math.isfinite(tz)):
             return 0.0, np.zeros(2), 0.0
         return fn, ft, tz
 
@@ -138,42 +140,47 @@ class PadContactProbe:
         vec = self.vec_site @ rot.T
         mujoco.mj_multiRay(m, data, pnt, vec.ravel(), self.geomgroup, 1, -1, self._geomid, self._dist,
                            None, self.nray, (self.h + self.cutoff) * 2.0)
-        dist = self._dist
-        hit = np.flatnonzero((self._geomid >= 0) & (dist >= 0))
-        gap_hit = (dist[hit] - 1.0) * self.h + self.crown_sag[hit]
-        near = gap_hit <= self.cutoff
-        hit, gap_hit = hit[near], gap_hit[near]
-        gap = np.full(self.nray, np.inf)
-        gap[hit] = gap_hit
+        dist, geomid = self._dist, self._geomid
+        # computed for every ray (misses are masked out): cheaper than gathering the hits first
+        gap = (dist - 1.0) * self.h + self.crown_sag
+        keep = (geomid >= 0) & (dist >= 0) & (gap <= self.cutoff)
+        gap = np.where(keep, gap, np.inf)
         surf = np.full((self.nray, 2), np.nan)
+        hit = np.flatnonzero(keep)
         if hit.size:
-            points = pnt + dist[hit, None] * vec[hit]
-            surf[hit] = self._surface_coords(data, self._geomid[hit], points, rot[:, 2])
+            # take() is several times faster than fancy indexing of rows
+            points = pnt + dist.take(hit)[:, None] * vec.take(hit, axis=0)
+            self._surface_coords(data, geomid.take(hit), points, rot[:, 2], surf, hit)
         return PadContact(fn=fn, ft=ft, tz=tz, gap=gap.reshape(self.ny, self.nx),
                           surf=surf.reshape(self.ny, self.nx, 2))
 
     def _surface_coords(self, data: mujoco.MjData, geoms: np.ndarray, points: np.ndarray,
-                        normal: np.ndarray) -> np.ndarray:
-        """2-D coordinates fixed to the object's surface (so texture moves when the object slips)."""
-        out = np.empty((len(points), 2))
+                        normal: np.ndarray, surf: np.ndarray, rows: np.ndarray) -> None:
+        """Writes into ``surf[rows]`` 2-D coordinates fixed to the object's surface (so texture
+        moves when the object slips) of ``points`` on ``geoms``."""
         first = int(geoms[0])
         groups = [first] if bool((geoms == first).all()) else [int(g) for g in np.unique(geoms)]
         for g in groups:
-            k = slice(None) if len(groups) == 1 else geoms == g
+            if len(groups) == 1:
+                pts, dst = points, rows
+            else:
+                k = geoms == g
+                pts, dst = points[k], rows[k]
             gm = data.geom_xmat[g].reshape(3, 3)
-            local = (points[k] - data.geom_xpos[g]) @ gm
+            local = (pts - data.geom_xpos[g]) @ gm
+            # one column at a time: 1-D fancy assignment is much faster than assigning (n, 2) rows
             if int(self.model.geom_type[g]) in _CURVED_GEOMS:
                 # the circumference is stretched to a whole number of texture periods so that the
                 # angle seam is invisible; coordinates are unwrapped around the first hit
                 radius = float(self.model.geom_size[g][0])
                 circ = max(1, round(2 * np.pi * radius / self.period)) * self.period
                 s = np.arctan2(local[:, 1], local[:, 0]) / (2 * np.pi) * circ
-                out[k, 0] = s[0] + np.mod(s - s[0] + circ / 2, circ) - circ / 2
+                surf[dst, 0] = s[0] + np.mod(s - s[0] + circ / 2, circ) - circ / 2
                 # along the axis from the body origin: fixed to the object, wherever the geom sits in it
-                out[k, 1] = (points[k] - data.xpos[self.model.geom_bodyid[g]]) @ gm[:, 2]
+                surf[dst, 1] = (pts - data.xpos[self.model.geom_bodyid[g]]) @ gm[:, 2]
             else:
                 # flat face: drop the geom axis most aligned with the gel normal
                 drop = int(np.argmax(np.abs(normal @ gm)))
                 keep = [a for a in range(3) if a != drop]
-                out[k] = local[:, keep]
-        return out
+                surf[dst, 0] = local[:, keep[0]]
+                surf[dst, 1] = local[:, keep[1]]
