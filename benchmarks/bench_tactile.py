@@ -3,7 +3,7 @@
 Targets (issue 4): <= 10 ms at 640x480 and <= 2 ms at 160x120 for both sensors; a full env step
 with both images >= 100 steps/s at 640x480 and >= 400 steps/s at 160x120.
 
-    MUJOCO_GL=egl .venv/bin/python benchmarks/bench_tactile.py [--frames 200] [--env]
+    MUJOCO_GL=egl .venv/bin/python benchmarks/bench_tactile.py [--frames 200] [--env [--control-hz 12]]
 """
 
 from __future__ import annotations
@@ -39,9 +39,9 @@ def bench_render(size: tuple[int, int], frames: int, contact: bool) -> tuple[flo
     return 1e3 * float(np.median(wall)), 1e3 * float(np.mean(cpu))
 
 
-def bench_env(size: tuple[int, int], steps: int) -> tuple[float, float] | None:
+def bench_env(size: tuple[int, int], steps: int, control_hz: float) -> tuple[float, float] | None:
     """Env steps/s (wall clock, CPU time) of CalibrationProtocol-v0 with both images, gripper
-    squeezing the cup."""
+    squeezing the cup; one step is 1 / control_hz s of simulated time."""
     try:
         import gymnasium
 
@@ -50,13 +50,13 @@ def bench_env(size: tuple[int, int], steps: int) -> tuple[float, float] | None:
 
         register_envs()
         env = gymnasium.make("TactileReflex/CalibrationProtocol-v0", static_hold_s=60.0,
-                             tactile=TactileConfig(width=size[0], height=size[1]))
+                             tactile=TactileConfig(width=size[0], height=size[1]), control_hz=control_hz)
     except Exception as exc:  # noqa: BLE001 - the env is another engineer's; report and go on
         print(f"  env benchmark skipped: {exc}")
         return None
     env.reset(seed=0)
     grasp = ScriptedGrasp(effort=2500.0)
-    for _ in range(30):  # close and settle before timing
+    for _ in range(int(2.5 * control_hz)):  # close and settle before timing
         env.step(grasp(env, None))
     t0, c0 = time.perf_counter(), time.process_time()
     for _ in range(steps):
@@ -71,6 +71,9 @@ def main() -> None:
     ap.add_argument("--frames", type=int, default=200)
     ap.add_argument("--env", action="store_true", help="also time full env steps (needs the sim env)")
     ap.add_argument("--threads", type=int, default=1, help="OpenCV threads (1 = one core)")
+    ap.add_argument("--control-hz", type=float, default=12.0,
+                    help="env control rate for --env (12 = the env default; a step is 0.002 s physics "
+                         "steps over 1 / control_hz s, i.e. 42 at 12 Hz, 10 at 50 Hz)")
     args = ap.parse_args()
     cv2.setNumThreads(args.threads)
     print(f"tactile render, both sensors, OpenCV threads={args.threads} ({args.frames} frames; "
@@ -82,10 +85,11 @@ def main() -> None:
             print(f"  {size[0]}x{size[1]} {label}: {ms:6.2f} ms wall, {cpu:6.2f} ms CPU  (target <= {target} ms)")
     if args.env:
         for size, target in (((640, 480), 100), ((160, 120), 400)):
-            rate = bench_env(size, 200)
+            rate = bench_env(size, 200, args.control_hz)
             if rate is not None:
-                print(f"  env step {size[0]}x{size[1]}: {rate[0]:6.1f} steps/s wall, {rate[1]:6.1f} steps/s CPU"
-                      f"  (target >= {target})")
+                print(f"  env step {size[0]}x{size[1]} at {args.control_hz:g} Hz: {rate[0]:6.1f} steps/s wall, "
+                      f"{rate[1]:6.1f} steps/s CPU = {rate[1] / args.control_hz:5.1f} simulated s per CPU s"
+                      f"  (target >= {target} steps/s)")
 
 
 if __name__ == "__main__":
