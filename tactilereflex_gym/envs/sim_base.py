@@ -204,7 +204,8 @@ class TactileReflexSimEnv(gym.Env):
             raise ValueError(ERR_ACTION_NAN.format(action=a.tolist()))
         lo, hi = self.action_space.low.astype(np.float64), self.action_space.high.astype(np.float64)
         clipped = np.clip(a, lo, hi)
-        if not self._warned_clip and np.any(np.abs(clipped - a) > 1e-6):
+        # (clipped != a) first: an action inside the space skips the tolerance test.
+        if not self._warned_clip and (clipped != a).any() and np.any(np.abs(clipped - a) > 1e-6):
             warnings.warn(WARN_CLIPPED, stacklevel=3)
             self._warned_clip = True
         return clipped
@@ -280,7 +281,7 @@ class TactileReflexSimEnv(gym.Env):
     def _obs(self) -> dict:
         stroke, effort = self.world.gripper_state()
         obs = {
-            "arm_qpos": self.world.arm_qpos().astype(np.float32),
+            "arm_qpos": self.world.data.qpos[self.world._arm_qpos].astype(np.float32),
             "gripper": np.array([min(max(stroke, 0.0), STROKE_MAX_M), min(max(effort, 0.0), EFFORT_MAX)], np.float32),
         }
         if self.sensor is not None:
@@ -291,7 +292,7 @@ class TactileReflexSimEnv(gym.Env):
 
                 left = cv2.resize(left, (w, h), interpolation=cv2.INTER_AREA)
                 right = cv2.resize(right, (w, h), interpolation=cv2.INTER_AREA)
-            obs["tactile"] = np.stack([left, right]).astype(np.uint8)
+            obs["tactile"] = np.stack([left, right]).astype(np.uint8, copy=False)  # stack made a new array
         return obs
 
     # ------------------------------------------------------------------ rendering

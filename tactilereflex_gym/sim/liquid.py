@@ -56,6 +56,12 @@ def surface_tables(radius: float, height: float, n: int = 28) -> tuple[np.ndarra
     return com_u, com_z, cap
 
 
+@functools.lru_cache(maxsize=8)
+def _table_lists(radius: float, height: float) -> tuple[list[list[float]], list[list[float]], list[float]]:
+    com_u, com_z, cap = surface_tables(radius, height)
+    return com_u.tolist(), com_z.tolist(), cap.tolist()
+
+
 @dataclass
 class PourTally:
     poured_ml: float = 0.0
@@ -73,6 +79,9 @@ class LiquidModel:
         if not (isinstance(volume_ml, (int, float)) and math.isfinite(volume_ml) and 0 <= volume_ml <= cap_ml):
             raise ValueError(ERR_VOLUME.format(volume=volume_ml, cap=cap_ml))
         self.com_u, self.com_z, self.cap = surface_tables(round(radius, 6), round(height, 6))
+        # The same tables as Python floats: the update reads a few entries every few physics
+        # steps, and list indexing is several times cheaper than numpy scalar indexing.
+        self._com_u_rows, self._com_z_rows, self._cap_list = _table_lists(round(radius, 6), round(height, 6))
         self.initial_ml = float(volume_ml)
         self.reset()
 
@@ -96,31 +105,36 @@ class LiquidModel:
         u = (-wx / n, -wy / n) if n > 1e-9 else (1.0, 0.0)
         return theta, u
 
-    def _bilinear(self, table: np.ndarray, theta: float, f: float) -> float:
+    @staticmethod
+    def _bilinear(table: list[list[float]], theta: float, f: float) -> float:
         ti = min(max(theta, 0.0), math.pi) / _THETA_STEP
         i = min(int(ti), _THETA.size - 2)
         a = ti - i
         fj = min(max(f, 0.0), 1.0) * (_FILL.size - 1)
         j = min(int(fj), _FILL.size - 2)
         b = fj - j
-        return float(
-            (1 - a) * ((1 - b) * table[i, j] + b * table[i, j + 1]) + a * ((1 - b) * table[i + 1, j] + b * table[i + 1, j + 1])
-        )
+        r0, r1 = table[i], table[i + 1]
+        return (1 - a) * ((1 - b) * r0[j] + b * r0[j + 1]) + a * ((1 - b) * r1[j] + b * r1[j + 1])
 
     def com(self, cup_mat: np.ndarray) -> np.ndarray:
         """Centre of mass of the water in the cup frame (m)."""
-        theta, u = self.tilt_and_dir(cup_mat)
+        return self._com_tilted(*self.tilt_and_dir(cup_mat))
+
+    def _com_tilted(self, theta: float, u: tuple[float, float]) -> np.ndarray:
         f = self.volume / self.cyl_volume
-        cu = self._bilinear(self.com_u, theta, f)
-        cz = self._bilinear(self.com_z, theta, f)
+        cu = self._bilinear(self._com_u_rows, theta, f)
+        cz = self._bilinear(self._com_z_rows, theta, f)
         return np.array([cu * u[0], cu * u[1], max(cz, 1e-5)])
 
     def capacity(self, cup_mat: np.ndarray) -> float:
         theta, _ = self.tilt_and_dir(cup_mat)
+        return self._capacity_at(theta)
+
+    def _capacity_at(self, theta: float) -> float:
         ti = min(max(theta, 0.0), math.pi) / _THETA_STEP
         i = min(int(ti), _THETA.size - 2)
         a = ti - i
-        return float((1 - a) * self.cap[i] + a * self.cap[i + 1]) * self.cyl_volume
+        return ((1 - a) * self._cap_list[i] + a * self._cap_list[i + 1]) * self.cyl_volume
 
     def update(
         self,
@@ -132,26 +146,33 @@ class LiquidModel:
         target_rim_z: float,
     ) -> float:
         """Let the volume above the tilted capacity flow out for ``dt`` s; returns ml that left."""
-        excess = self.volume - self.capacity(cup_mat)
+        return self._update_tilted(dt, cup_pos, cup_mat, self.tilt_and_dir(cup_mat), target_center, target_radius,
+                                   target_rim_z)
+
+    def _update_tilted(self, dt, cup_pos, cup_mat, tilt, target_center, target_radius, target_rim_z) -> float:
+        """``update`` with ``tilt = tilt_and_dir(cup_mat)`` already worked out."""
+        excess = self.volume - self._capacity_at(tilt[0])
         if excess <= 0.0:
             return 0.0
         out = excess * (1.0 - math.exp(-dt / OUTFLOW_TAU))
         self.volume -= out
         out_ml = out * 1e6
-        if self._lands_in_target(cup_pos, cup_mat, target_center, target_radius, target_rim_z):
+        if self._lands_in_target(cup_pos, cup_mat, target_center, target_radius, target_rim_z, tilt[1]):
             self.tally.poured_ml += out_ml
         else:
             self.tally.spilled_ml += out_ml
         return out_ml
 
-    def lip_point(self, cup_pos: np.ndarray, cup_mat: np.ndarray) -> np.ndarray:
-        """World position of the lowest point of the lip (where water leaves)."""
-        _, u = self.tilt_and_dir(cup_mat)
+    def lip_point(self, cup_pos: np.ndarray, cup_mat: np.ndarray, u: tuple[float, float] | None = None) -> np.ndarray:
+        """World position of the lowest point of the lip (where water leaves); ``u``: the low-lip
+        direction of ``tilt_and_dir(cup_mat)`` when the caller already has it."""
+        if u is None:
+            _, u = self.tilt_and_dir(cup_mat)
         local = np.array([self.radius * u[0], self.radius * u[1], self.height])
         return cup_pos + cup_mat @ local
 
-    def _lands_in_target(self, cup_pos, cup_mat, center, radius, rim_z) -> bool:
-        p = self.lip_point(cup_pos, cup_mat)
+    def _lands_in_target(self, cup_pos, cup_mat, center, radius, rim_z, u=None) -> bool:
+        p = self.lip_point(cup_pos, cup_mat, u)
         v = STREAM_SPEED * cup_mat[:, 2]  # along the cup axis, out of the mouth
         dz = p[2] - rim_z
         if dz < 0.0:

@@ -50,8 +50,9 @@ ExternalForce = Protocol
 same ``active(t)`` / ``force_on(event, envelope, t, point_world)`` methods."""
 
 
-def _finite(x) -> bool:
-    return bool(np.all(np.isfinite(np.asarray(x, dtype=float))))
+def _finite_scalar(x) -> bool:
+    """``np.isfinite(x)`` for a number, at math.isfinite's cost when it is a plain float."""
+    return math.isfinite(x) if type(x) is float else bool(np.isfinite(x))
 
 
 def _clip(x: float, lo: float, hi: float) -> float:
@@ -87,10 +88,15 @@ class SimWorld:
         self._grip_site = m.site(cv.GRIP_SITE).id
         self._tactile_sites = [m.site(s).id for s in cv.TACTILE_SITES]
         self._pad_geoms = [m.geom(g).id for g in cv.PAD_GEOMS]
+        self._pad_index = {g: i for i, g in enumerate(self._pad_geoms)}
+        self._f6 = np.zeros(6)
         self._grip_act = m.actuator(cv.GRIPPER_ACTUATOR).id
         self._arm_act = np.array([m.actuator("act_" + n).id for n in JOINT_NAMES])
         self._arm_qadr = np.array([m.jnt_qposadr[m.joint(n).id] for n in JOINT_NAMES])
         self._arm_dadr = np.array([m.jnt_dofadr[m.joint(n).id] for n in JOINT_NAMES])
+        # Basic (slice) indexing where the ids run consecutively: cheaper than fancy indexing.
+        self._arm_ctrl = _as_slice(self._arm_act)
+        self._arm_qpos = _as_slice(self._arm_qadr)
         self._support_mocap = m.body_mocapid[m.body(cv.SUPPORT_BODY).id]
         self._stroke_tendon = m.tendon(cv.STROKE_TENDON).id
         self._object_geoms = {i for i in range(m.ngeom) if m.geom_bodyid[i] in self._cup_subtree()}
@@ -101,6 +107,7 @@ class SimWorld:
             m.joint(f"wall_{s}_elastic").id for s in cv.SENSOR_SIDES if _has_joint(m, f"wall_{s}_elastic")
         ]
         self._patch_geoms = [m.geom(f"wall_{s}_patch").id for s in cv.SENSOR_SIDES]
+        self._plastic_adr = [int(m.jnt_plasticadr[j]) for j in self._plastic_joints if m.jnt_plasticadr[j] >= 0]
         self._nominal = {
             "friction": m.geom_friction[self._patch_geoms].copy(),
             "stiffness": m.jnt_stiffness.copy(),
@@ -163,6 +170,7 @@ class SimWorld:
         self.unstable_reason = ""
         self._update_liquid(0.0)
         mujoco.mj_forward(m, d)
+        self._rel_cache = None
         self._prev_rel = self._cup_in_gripper()
         self.last = self._measure(dt=1.0)
 
@@ -170,9 +178,9 @@ class SimWorld:
     def set_gripper(self, stroke: float, effort: float) -> None:
         """Stroke position target (m) and effort (counts): a stiff position servo on the opening
         whose force is clipped to effort * EFFORT_TO_FORCE."""
-        if not (np.isfinite(stroke) and 0.0 <= stroke <= 0.07 + 1e-9):
+        if not (_finite_scalar(stroke) and 0.0 <= stroke <= 0.07 + 1e-9):
             raise ValueError(ERR_BAD_STROKE.format(value=stroke))
-        if not (np.isfinite(effort) and 0.0 <= effort <= 5000.0 + 1e-6):
+        if not (_finite_scalar(effort) and 0.0 <= effort <= 5000.0 + 1e-6):
             raise ValueError(ERR_BAD_EFFORT.format(value=effort))
         self.stroke_cmd = float(stroke)
         self.effort_cmd = float(effort)
@@ -197,9 +205,9 @@ class SimWorld:
 
     def set_arm_target(self, q: np.ndarray) -> None:
         q = np.asarray(q, dtype=float)
-        if q.shape != (6,) or not _finite(q):
+        if q.shape != (6,) or not np.isfinite(q).all():
             raise ValueError(ERR_BAD_ARM.format(value=q))
-        lo, hi = self.model.actuator_ctrlrange[self._arm_act].T
+        lo, hi = self.model.actuator_ctrlrange[self._arm_ctrl].T
         self.arm_target = np.clip(q, lo, hi)
 
     def remove_support(self) -> None:
@@ -213,16 +221,18 @@ class SimWorld:
         m, d = self.model, self.data
         timestep = m.opt.timestep
         n = max(1, int(round(duration / timestep)))
-        q0 = d.ctrl[self._arm_act].copy()
+        # Views and index looked up once per control step, not once per chunk.
+        arm, ctrl, qpos, qvel = self._arm_ctrl, d.ctrl, d.qpos, d.qvel
+        q0 = ctrl[arm].copy()
         dq = self.arm_target - q0
         done = 0
-        self._prev_rel = self._cup_in_gripper()
+        self._prev_rel = self._cup_in_gripper_cached()
         while done < n and not self.unstable:
             k = min(SUBSTEPS_PER_CHUNK, n - done)
             a = (done + k) / n
             # First-order hold of the arm target over the control period (smooth like a real
             # joint trajectory streamed at the control rate).
-            d.ctrl[self._arm_act] = q0 + a * dq
+            ctrl[arm] = q0 + a * dq
             self._apply_external(self.time)
             self._move_support()
             mujoco.mj_step(m, d, nstep=k)
@@ -230,7 +240,7 @@ class SimWorld:
             self.time += k * timestep
             self._integrate_servo(k * timestep)
             self._update_liquid(k * timestep)
-            if not (math.isfinite(d.qvel.sum()) and math.isfinite(d.qpos.sum())):
+            if not (math.isfinite(qvel.sum()) and math.isfinite(qpos.sum())):
                 break
         self._check_stability()
         self.last = self._measure(dt=n * timestep)
@@ -238,7 +248,8 @@ class SimWorld:
 
     def _apply_external(self, t: float) -> None:
         d = self.data
-        d.xfrc_applied[self._cup_body] = 0.0
+        xfrc = d.xfrc_applied[self._cup_body]
+        xfrc[:] = 0.0
         if self.external_force is None:
             return
         active = self.external_force.active(t)
@@ -248,43 +259,56 @@ class SimWorld:
         if np.linalg.norm(gp - d.site_xpos[self._grip_site]) > DROP_DISTANCE:
             return  # the cup has left the gripper: the hand does not chase it
         R = d.xmat[self._cup_body].reshape(3, 3)
-        com = d.xipos[self._cup_body]
+        cx, cy, cz = d.xipos[self._cup_body].tolist()
+        # Scalar sums and cross product: the same IEEE operations, in the same order, as the
+        # numpy += / np.cross they replace (bit-identical), without a dozen 3-vector temporaries.
+        fx = fy = fz = tx = ty = tz = 0.0
         for ev, s in active:
             point = d.xpos[self._cup_body] + R @ np.asarray(ev.point)
             force = self.external_force.force_on(ev, s, t, point)
-            d.xfrc_applied[self._cup_body, :3] += force
-            d.xfrc_applied[self._cup_body, 3:] += np.cross(point - com, force)
+            f0, f1, f2 = np.asarray(force, dtype=float).tolist()
+            p0, p1, p2 = point.tolist()
+            r0, r1, r2 = p0 - cx, p1 - cy, p2 - cz
+            fx, fy, fz = fx + f0, fy + f1, fz + f2
+            tx, ty, tz = tx + (r1 * f2 - r2 * f1), ty + (r2 * f0 - r0 * f2), tz + (r0 * f1 - r1 * f0)
+        xfrc[:] = (fx, fy, fz, tx, ty, tz)
 
     def _move_support(self) -> None:
         if self.support_removed_at is None:
             return
         depth = min(SUPPORT_DROP_DEPTH, SUPPORT_DROP_SPEED * (self.time - self.support_removed_at))
-        self.data.mocap_pos[self._support_mocap] = self._support_home - np.array([0.0, 0.0, depth])
+        # x - 0.0 == x bit for bit, so only z needs the subtraction.
+        hx, hy, hz = self._support_home.tolist()
+        self.data.mocap_pos[self._support_mocap] = (hx, hy, hz - depth)
 
     def _update_liquid(self, dt: float) -> None:
         m, d = self.model, self.data
-        if self.liquid.volume <= 0.0 and dt > 0:
+        liquid = self.liquid
+        if liquid.volume <= 0.0 and dt > 0:
             return  # nothing left to move or pour
         R = d.xmat[self._cup_body].reshape(3, 3)
+        # Capacity, stream and COM all need the cup's tilt: work it out once per update.
+        tilt = liquid.tilt_and_dir(R)
         if dt > 0:
-            self.liquid.update(
+            liquid._update_tilted(
                 dt,
                 d.xpos[self._cup_body],
                 R,
+                tilt,
                 self.target_pos,
                 scene.TARGET_RADIUS,
                 self.target_pos[2] + scene.TARGET_HEIGHT,
             )
-        m.body_mass[self._liquid_body] = max(self.liquid.mass, 1e-6)
-        m.body_ipos[self._liquid_body] = self.liquid.com(R)
+        m.body_mass[self._liquid_body] = max(liquid.mass, 1e-6)
+        m.body_ipos[self._liquid_body] = liquid._com_tilted(*tilt)
 
     def _check_stability(self) -> None:
         # MuJoCo resets the state itself after a bad qpos/qvel/qacc and counts a warning: the
         # counters, not only the (already reset) state, say the episode went unstable.
         d = self.data
-        counts = d.warning.number
-        bad = [w for w in _BAD_WARNINGS if counts[w] > 0]
-        if bad or not (_finite(d.qpos) and _finite(d.qvel)):
+        counts = d.warning.number.tolist()
+        bad = [w for w, i in zip(_BAD_WARNINGS, _BAD_WARNING_IDS, strict=True) if counts[i] > 0]
+        if bad or not (np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all()):
             self.unstable = True
             self.unstable_reason = "MuJoCo warning " + ",".join(str(w) for w in bad) if bad else "NaN state"
 
@@ -297,7 +321,7 @@ class SimWorld:
         return stroke, min(effort, 5000.0)
 
     def arm_qpos(self) -> np.ndarray:
-        return self.data.qpos[self._arm_qadr].copy()
+        return self.data.qpos[self._arm_qpos].copy()
 
     def cup_axis_and_grasp_point(self) -> tuple[np.ndarray, np.ndarray]:
         d = self.data
@@ -312,77 +336,119 @@ class SimWorld:
         _, gp = self.cup_axis_and_grasp_point()
         return Rg.T @ (gp - d.site_xpos[self._grip_site]), Rg.T @ Rc
 
+    def _rel_key(self) -> bytes:
+        """The kinematics ``_cup_in_gripper`` reads (and the grasp height), as bytes."""
+        d, b, g = self.data, self._cup_body, self._grip_site
+        return b"".join((d.xpos[b].tobytes(), d.xmat[b].tobytes(), d.site_xpos[g].tobytes(),
+                         d.site_xmat[g].tobytes(), np.float64(self.spec.grasp_height).tobytes()))
+
+    def _cup_in_gripper_cached(self) -> tuple[np.ndarray, np.ndarray]:
+        """``_cup_in_gripper()``, reusing the value ``_measure`` computed when the kinematics are
+        still the same. mj_step leaves them untouched between two control steps, so the step's
+        starting pose is normally the last measurement's; the key catches anyone who moved the
+        data in between (an mj_forward, a set_state)."""
+        key = self._rel_key()
+        if self._rel_cache is not None and self._rel_cache[0] == key:
+            return self._rel_cache[1]
+        return self._cup_in_gripper()
+
+    def _pad_sums(self) -> tuple[list[float], list[list[float]], list[list[float]]]:
+        """Per pad: normal force, tangential force vector and force-weighted contact point (world),
+        summed over the pad's contacts with the cup in contact order, as plain floats (the same
+        IEEE operations, in the same order, as numpy 3-vector arithmetic, for a few us less)."""
+        m, d = self.model, self.data
+        fn = [0.0, 0.0]
+        ft = [[0.0, 0.0, 0.0], [0.0, 0.0, 0.0]]
+        cop = [[0.0, 0.0, 0.0], [0.0, 0.0, 0.0]]
+        if d.ncon == 0:
+            return fn, ft, cop
+        con = d.contact
+        pads, objects, f6 = self._pad_index, self._object_geoms, self._f6
+        frames = pos = None
+        for k, (g1, g2) in enumerate(con.geom.tolist()):
+            i = pads.get(g1)
+            if i is None or g2 not in objects:
+                i = pads.get(g2)
+                if i is None or g1 not in objects:
+                    continue
+            if frames is None:
+                frames, pos = con.frame.tolist(), con.pos.tolist()
+            mujoco.mj_contactForce(m, d, k, f6)
+            f0, f1, f2 = f6[:3].tolist()
+            fr = frames[k]  # rows of 3: normal, tangent1, tangent2 (world)
+            fn[i] += f0
+            t, c, p = ft[i], cop[i], pos[k]
+            t[0] += f1 * fr[3] + f2 * fr[6]
+            t[1] += f1 * fr[4] + f2 * fr[7]
+            t[2] += f1 * fr[5] + f2 * fr[8]
+            c[0] += f0 * p[0]
+            c[1] += f0 * p[1]
+            c[2] += f0 * p[2]
+        return fn, ft, cop
+
     def pad_contacts(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Per pad: normal force (N), tangential force (N) and force-weighted contact point in
         the tactile site frame (m, x/y; 0 without contact, see ``pad_contact``)."""
-        m, d = self.model, self.data
-        fn = np.zeros(2)
-        ft = np.zeros((2, 3))
-        cop = np.zeros((2, 3))
+        return self._pad_contacts(*self._pad_sums())
+
+    def _pad_contacts(self, fn: list[float], ft: list[list[float]], cop: list[list[float]]):
+        d = self.data
         out_cop = np.zeros((2, 2))
-        if d.ncon == 0:
-            return fn, np.zeros(2), out_cop
-        g1 = d.contact.geom1
-        g2 = d.contact.geom2
-        f6 = np.zeros(6)
-        for i, g in enumerate(self._pad_geoms):
-            for k in np.flatnonzero((g1 == g) | (g2 == g)):
-                other = int(g2[k]) if g1[k] == g else int(g1[k])
-                if other not in self._object_geoms:
-                    continue
-                mujoco.mj_contactForce(m, d, int(k), f6)
-                frame = d.contact.frame[k].reshape(3, 3)  # rows: normal, tangent1, tangent2 (world)
-                fn[i] += f6[0]
-                ft[i] += f6[1] * frame[1] + f6[2] * frame[2]
-                cop[i] += f6[0] * d.contact.pos[k]
         for i, s in enumerate(self._tactile_sites):
             if fn[i] > 1e-6:
                 R = d.site_xmat[s].reshape(3, 3)
-                out_cop[i] = (R.T @ (cop[i] / fn[i] - d.site_xpos[s]))[:2]
-        return fn, np.linalg.norm(ft, axis=1), out_cop
+                out_cop[i] = (R.T @ (np.array(cop[i]) / fn[i] - d.site_xpos[s]))[:2]
+        # |ft| summed left to right like np.linalg.norm(ft, axis=1) (bit-identical).
+        ft_norm = [math.sqrt((x * x + y * y) + z * z) for x, y, z in ft]
+        return np.array(fn), np.array(ft_norm), out_cop
 
     def permanent_set_mm(self) -> float:
         """Largest plastic set of the two wall patches (mm); 0 for a rigid cup."""
-        m, d = self.model, self.data
-        vals = [abs(float(d.plastic[m.jnt_plasticadr[j]])) for j in self._plastic_joints if m.jnt_plasticadr[j] >= 0]
-        return 1000.0 * max(vals, default=0.0)
+        plastic = self.data.plastic
+        return 1000.0 * max([abs(float(plastic[a])) for a in self._plastic_adr], default=0.0)
 
     def _measure(self, dt: float) -> dict:
         d = self.data
-        fn, ft, cop = self.pad_contacts()
+        sums = self._pad_sums()
+        fn, ft, cop = self._pad_contacts(*sums)
+        key = self._rel_key()
         rel_p, rel_R = self._cup_in_gripper()
+        # A copy: rel_p also goes out in the returned dict, where a caller may write to it.
+        self._rel_cache = (key, (rel_p.copy(), rel_R))
         prev_p, prev_R = self._prev_rel
         # Relative motion of the cup surface over each gel: translation of the grasp point plus
         # rotation times the gel half-size, tangential to the pad (normal motion is squeeze).
         dR = rel_R @ prev_R.T
-        ang = math.acos(max(-1.0, min(1.0, (np.trace(dR) - 1) / 2)))
-        dp = rel_p - prev_p
-        tangential = math.hypot(dp[0], dp[2])  # gripper y is the pads' normal
-        slip_speed = (tangential + ang * max(cv.GEL_HALF_SIZE)) / dt
-        touching = fn > CONTACT_MIN_FORCE
-        if touching.all() and self.grasp_ref_axis is None:
+        ang = math.acos(max(-1.0, min(1.0, (float(np.trace(dR)) - 1) / 2)))
+        p0, _, p2 = rel_p.tolist()
+        q0, _, q2 = prev_p.tolist()
+        tangential = math.hypot(p0 - q0, p2 - q2)  # gripper y is the pads' normal
+        slip_speed = (tangential + ang * _GEL_HALF_MAX) / dt
+        touch = [f > CONTACT_MIN_FORCE for f in sums[0]]
+        all_touch, any_touch = touch[0] and touch[1], touch[0] or touch[1]
+        if all_touch and self.grasp_ref_axis is None:
             self.grasp_ref_axis = rel_R[:, 2].copy()
             self.grasp_ref_pos = rel_p.copy()
             self.ever_grasped = True
-        if not touching.any():
+        if not any_touch:
             self.grasp_ref_axis = None
         drift = 0.0
         if self.grasp_ref_axis is not None:
             cosang = _clip(float(np.dot(self.grasp_ref_axis, rel_R[:, 2])), -1.0, 1.0)
             drift = math.degrees(math.acos(cosang))
         pset = self.permanent_set_mm()
-        dropped = bool(self.ever_grasped and not touching.any() and np.linalg.norm(rel_p) > DROP_DISTANCE)
+        dropped = bool(self.ever_grasped and not any_touch and np.linalg.norm(rel_p) > DROP_DISTANCE)
         stroke, effort = self.gripper_state()
         return {
             "time": self.time,
             "pad_normal_force": fn,
             "pad_tangential_force": ft,
             "pad_cop_m": cop,
-            "pad_contact": touching.copy(),
+            "pad_contact": np.array(touch),
             "cup_pos_in_gripper": rel_p,
             "drift_angle_deg": drift,
             "slip_speed": float(slip_speed),
-            "slip": bool(touching.any() and slip_speed > SLIP_SPEED),
+            "slip": bool(any_touch and slip_speed > SLIP_SPEED),
             "permanent_set_mm": pset,
             "deformed": bool(pset >= self.spec.deform_threshold_mm),
             "dropped": dropped,
@@ -438,14 +504,24 @@ class SimWorld:
         # mj_forward ran the solver and moved its warm start: restore it so the next step is
         # bit-identical to the original episode's.
         mujoco.mj_setState(m, d, st["physics"], _STATE_SPEC)
+        self._rel_cache = None
         self._prev_rel = self._cup_in_gripper()
         self.last = self._measure(dt=1.0)
 
 
 _BAD_WARNINGS = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL)
+_BAD_WARNING_IDS = tuple(int(w) for w in _BAD_WARNINGS)
+_GEL_HALF_MAX = max(cv.GEL_HALF_SIZE)
 _STATE_SPEC = int(mujoco.mjtState.mjSTATE_INTEGRATION) | int(mujoco.mjtState.mjSTATE_WARMSTART) | int(
     mujoco.mjtState.mjSTATE_PLASTIC
 )
+
+
+def _as_slice(idx: np.ndarray) -> slice | np.ndarray:
+    """``idx`` as an equivalent slice when its entries are consecutive and ascending."""
+    if idx.size and np.array_equal(idx, np.arange(idx[0], idx[0] + idx.size)):
+        return slice(int(idx[0]), int(idx[0]) + idx.size)
+    return idx
 
 
 def _has_joint(m: mujoco.MjModel, name: str) -> bool:
