@@ -227,6 +227,7 @@ class SimWorld:
         dq = self.arm_target - q0
         done = 0
         self._prev_rel = self._cup_in_gripper_cached()
+        finite = False
         while done < n and not self.unstable:
             k = min(SUBSTEPS_PER_CHUNK, n - done)
             a = (done + k) / n
@@ -240,9 +241,10 @@ class SimWorld:
             self.time += k * timestep
             self._integrate_servo(k * timestep)
             self._update_liquid(k * timestep)
-            if not (math.isfinite(qvel.sum()) and math.isfinite(qpos.sum())):
+            finite = math.isfinite(qvel.sum()) and math.isfinite(qpos.sum())
+            if not finite:
                 break
-        self._check_stability()
+        self._check_stability(known_finite=finite)
         self.last = self._measure(dt=n * timestep)
         return self.last
 
@@ -302,13 +304,15 @@ class SimWorld:
         m.body_mass[self._liquid_body] = max(liquid.mass, 1e-6)
         m.body_ipos[self._liquid_body] = liquid._com_tilted(*tilt)
 
-    def _check_stability(self) -> None:
+    def _check_stability(self, known_finite: bool = False) -> None:
+        """``known_finite``: the step loop has just seen finite sums of qpos and qvel, which
+        implies every entry is finite (a NaN or inf entry makes the sum NaN or inf)."""
         # MuJoCo resets the state itself after a bad qpos/qvel/qacc and counts a warning: the
         # counters, not only the (already reset) state, say the episode went unstable.
         d = self.data
         counts = d.warning.number.tolist()
         bad = [w for w, i in zip(_BAD_WARNINGS, _BAD_WARNING_IDS, strict=True) if counts[i] > 0]
-        if bad or not (np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all()):
+        if bad or not (known_finite or (np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all())):
             self.unstable = True
             self.unstable_reason = "MuJoCo warning " + ",".join(str(w) for w in bad) if bad else "NaN state"
 
