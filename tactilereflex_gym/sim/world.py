@@ -393,9 +393,10 @@ class SimWorld:
     def pad_contacts(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Per pad: normal force (N), tangential force (N) and force-weighted contact point in
         the tactile site frame (m, x/y; 0 without contact, see ``pad_contact``)."""
-        return self._pad_contacts(*self._pad_sums())
+        return self._pad_arrays(*self._pad_sums())
 
-    def _pad_contacts(self, fn: list[float], ft: list[list[float]], cop: list[list[float]]):
+    def _pad_arrays(self, fn: list[float], ft: list[list[float]], cop: list[list[float]]):
+        """``pad_contacts``' arrays from the sums of ``_pad_sums``."""
         d = self.data
         out_cop = np.zeros((2, 2))
         for i, s in enumerate(self._tactile_sites):
@@ -414,7 +415,7 @@ class SimWorld:
     def _measure(self, dt: float) -> dict:
         d = self.data
         sums = self._pad_sums()
-        fn, ft, cop = self._pad_contacts(*sums)
+        fn, ft, cop = self._pad_arrays(*sums)
         key = self._rel_key()
         rel_p, rel_R = self._cup_in_gripper()
         # A copy: rel_p also goes out in the returned dict, where a caller may write to it.
