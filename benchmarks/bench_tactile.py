@@ -39,9 +39,16 @@ def bench_render(size: tuple[int, int], frames: int, contact: bool) -> tuple[flo
     return 1e3 * float(np.median(wall)), 1e3 * float(np.mean(cpu))
 
 
-def bench_env(size: tuple[int, int], steps: int, control_hz: float) -> tuple[float, float] | None:
-    """Env steps/s (wall clock, CPU time) of CalibrationProtocol-v0 with both images, gripper
-    squeezing the cup; one step is 1 / control_hz s of simulated time."""
+ENV_BLOCK_STEPS = 25
+
+
+def bench_env(size: tuple[int, int] | None, steps: int, control_hz: float) -> tuple[float, float] | None:
+    """Env steps/s of CalibrationProtocol-v0 with both images (``size`` None: without images),
+    gripper squeezing the cup; one step is 1 / control_hz s of simulated time.
+
+    Returns (best, median) over blocks of ENV_BLOCK_STEPS steps, in CPU time: this machine's speed
+    swings by a third within minutes, and the best block is what the code costs when nothing else
+    interferes."""
     try:
         import gymnasium
 
@@ -50,7 +57,8 @@ def bench_env(size: tuple[int, int], steps: int, control_hz: float) -> tuple[flo
 
         register_envs()
         env = gymnasium.make("TactileReflex/CalibrationProtocol-v0", static_hold_s=60.0,
-                             tactile=TactileConfig(width=size[0], height=size[1]), control_hz=control_hz)
+                             tactile=TactileConfig(width=size[0], height=size[1]) if size else None,
+                             control_hz=control_hz)
     except Exception as exc:  # noqa: BLE001 - the env is another engineer's; report and go on
         print(f"  env benchmark skipped: {exc}")
         return None
@@ -58,12 +66,14 @@ def bench_env(size: tuple[int, int], steps: int, control_hz: float) -> tuple[flo
     grasp = ScriptedGrasp(effort=2500.0)
     for _ in range(int(2.5 * control_hz)):  # close and settle before timing
         env.step(grasp(env, None))
-    t0, c0 = time.perf_counter(), time.process_time()
-    for _ in range(steps):
-        env.step(grasp(env, None))
-    rate = steps / (time.perf_counter() - t0), steps / (time.process_time() - c0)
+    per_step = []
+    for _ in range(max(1, steps // ENV_BLOCK_STEPS)):
+        c0 = time.process_time()
+        for _ in range(ENV_BLOCK_STEPS):
+            env.step(grasp(env, None))
+        per_step.append((time.process_time() - c0) / ENV_BLOCK_STEPS)
     env.close()
-    return rate
+    return 1.0 / min(per_step), 1.0 / float(np.median(per_step))
 
 
 def main() -> None:
@@ -84,12 +94,14 @@ def main() -> None:
             label = "contact   " if contact else "no contact"
             print(f"  {size[0]}x{size[1]} {label}: {ms:6.2f} ms wall, {cpu:6.2f} ms CPU  (target <= {target} ms)")
     if args.env:
-        for size, target in (((640, 480), 100), ((160, 120), 400)):
-            rate = bench_env(size, 200, args.control_hz)
+        print(f"env steps at {args.control_hz:g} Hz (CPU time; best / median of {ENV_BLOCK_STEPS}-step blocks)")
+        for size, target in (((640, 480), 100), ((160, 120), 400), (None, None)):
+            rate = bench_env(size, 300, args.control_hz)
             if rate is not None:
-                print(f"  env step {size[0]}x{size[1]} at {args.control_hz:g} Hz: {rate[0]:6.1f} steps/s wall, "
-                      f"{rate[1]:6.1f} steps/s CPU = {rate[1] / args.control_hz:5.1f} simulated s per CPU s"
-                      f"  (target >= {target} steps/s)")
+                label = f"{size[0]}x{size[1]}" if size else "no images"
+                goal = f"  (target >= {target} steps/s)" if target else ""
+                print(f"  {label:9s}: {rate[0]:6.1f} / {rate[1]:6.1f} steps/s = "
+                      f"{rate[0] / args.control_hz:5.1f} simulated s per CPU s{goal}")
 
 
 if __name__ == "__main__":
