@@ -281,7 +281,7 @@ class TactileReflexSimEnv(gym.Env):
     def _obs(self) -> dict:
         stroke, effort = self.world.gripper_state()
         obs = {
-            "arm_qpos": self.world.data.qpos[self.world._arm_qpos].astype(np.float32),
+            "arm_qpos": self.world.arm_qpos().astype(np.float32),
             "gripper": np.array([min(max(stroke, 0.0), STROKE_MAX_M), min(max(effort, 0.0), EFFORT_MAX)], np.float32),
         }
         if self.sensor is not None:

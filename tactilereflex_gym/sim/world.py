@@ -170,7 +170,6 @@ class SimWorld:
         self.unstable_reason = ""
         self._update_liquid(0.0)
         mujoco.mj_forward(m, d)
-        self._rel_cache = None
         self._prev_rel = self._cup_in_gripper()
         self.last = self._measure(dt=1.0)
 
@@ -226,7 +225,7 @@ class SimWorld:
         q0 = ctrl[arm].copy()
         dq = self.arm_target - q0
         done = 0
-        self._prev_rel = self._cup_in_gripper_cached()
+        self._prev_rel = self._cup_in_gripper()
         finite = False
         while done < n and not self.unstable:
             k = min(SUBSTEPS_PER_CHUNK, n - done)
@@ -340,22 +339,6 @@ class SimWorld:
         _, gp = self.cup_axis_and_grasp_point()
         return Rg.T @ (gp - d.site_xpos[self._grip_site]), Rg.T @ Rc
 
-    def _rel_key(self) -> bytes:
-        """The kinematics ``_cup_in_gripper`` reads (and the grasp height), as bytes."""
-        d, b, g = self.data, self._cup_body, self._grip_site
-        return b"".join((d.xpos[b].tobytes(), d.xmat[b].tobytes(), d.site_xpos[g].tobytes(),
-                         d.site_xmat[g].tobytes(), np.float64(self.spec.grasp_height).tobytes()))
-
-    def _cup_in_gripper_cached(self) -> tuple[np.ndarray, np.ndarray]:
-        """``_cup_in_gripper()``, reusing the value ``_measure`` computed when the kinematics are
-        still the same. mj_step leaves them untouched between two control steps, so the step's
-        starting pose is normally the last measurement's; the key catches anyone who moved the
-        data in between (an mj_forward, a set_state)."""
-        key = self._rel_key()
-        if self._rel_cache is not None and self._rel_cache[0] == key:
-            return self._rel_cache[1]
-        return self._cup_in_gripper()
-
     def _pad_sums(self) -> tuple[list[float], list[list[float]], list[list[float]]]:
         """Per pad: normal force, tangential force vector and force-weighted contact point (world),
         summed over the pad's contacts with the cup in contact order, as plain floats (the same
@@ -416,10 +399,7 @@ class SimWorld:
         d = self.data
         sums = self._pad_sums()
         fn, ft, cop = self._pad_arrays(*sums)
-        key = self._rel_key()
         rel_p, rel_R = self._cup_in_gripper()
-        # A copy: rel_p also goes out in the returned dict, where a caller may write to it.
-        self._rel_cache = (key, (rel_p.copy(), rel_R))
         prev_p, prev_R = self._prev_rel
         # Relative motion of the cup surface over each gel: translation of the grasp point plus
         # rotation times the gel half-size, tangential to the pad (normal motion is squeeze).
@@ -509,7 +489,6 @@ class SimWorld:
         # mj_forward ran the solver and moved its warm start: restore it so the next step is
         # bit-identical to the original episode's.
         mujoco.mj_setState(m, d, st["physics"], _STATE_SPEC)
-        self._rel_cache = None
         self._prev_rel = self._cup_in_gripper()
         self.last = self._measure(dt=1.0)
 
