@@ -116,11 +116,10 @@ class LiquidModel:
         r0, r1 = table[i], table[i + 1]
         return (1 - a) * ((1 - b) * r0[j] + b * r0[j + 1]) + a * ((1 - b) * r1[j] + b * r1[j + 1])
 
-    def com(self, cup_mat: np.ndarray) -> np.ndarray:
-        """Centre of mass of the water in the cup frame (m)."""
-        return self._com_tilted(*self.tilt_and_dir(cup_mat))
-
-    def _com_tilted(self, theta: float, u: tuple[float, float]) -> np.ndarray:
+    def com(self, cup_mat: np.ndarray, tilt: tuple[float, tuple[float, float]] | None = None) -> np.ndarray:
+        """Centre of mass of the water in the cup frame (m); ``tilt``: ``tilt_and_dir(cup_mat)``
+        when the caller already has it."""
+        theta, u = self.tilt_and_dir(cup_mat) if tilt is None else tilt
         f = self.volume / self.cyl_volume
         cu = self._bilinear(self._com_u_rows, theta, f)
         cz = self._bilinear(self._com_z_rows, theta, f)
@@ -144,13 +143,12 @@ class LiquidModel:
         target_center: np.ndarray,
         target_radius: float,
         target_rim_z: float,
+        tilt: tuple[float, tuple[float, float]] | None = None,
     ) -> float:
-        """Let the volume above the tilted capacity flow out for ``dt`` s; returns ml that left."""
-        return self._update_tilted(dt, cup_pos, cup_mat, self.tilt_and_dir(cup_mat), target_center, target_radius,
-                                   target_rim_z)
-
-    def _update_tilted(self, dt, cup_pos, cup_mat, tilt, target_center, target_radius, target_rim_z) -> float:
-        """``update`` with ``tilt = tilt_and_dir(cup_mat)`` already worked out."""
+        """Let the volume above the tilted capacity flow out for ``dt`` s; returns ml that left.
+        ``tilt``: ``tilt_and_dir(cup_mat)`` when the caller already has it."""
+        if tilt is None:
+            tilt = self.tilt_and_dir(cup_mat)
         excess = self.volume - self._capacity_at(tilt[0])
         if excess <= 0.0:
             return 0.0

@@ -291,17 +291,17 @@ class SimWorld:
         # Capacity, stream and COM all need the cup's tilt: work it out once per update.
         tilt = liquid.tilt_and_dir(R)
         if dt > 0:
-            liquid._update_tilted(
+            liquid.update(
                 dt,
                 d.xpos[self._cup_body],
                 R,
-                tilt,
                 self.target_pos,
                 scene.TARGET_RADIUS,
                 self.target_pos[2] + scene.TARGET_HEIGHT,
+                tilt=tilt,
             )
         m.body_mass[self._liquid_body] = max(liquid.mass, 1e-6)
-        m.body_ipos[self._liquid_body] = liquid._com_tilted(*tilt)
+        m.body_ipos[self._liquid_body] = liquid.com(R, tilt=tilt)
 
     def _check_stability(self, known_finite: bool = False) -> None:
         """``known_finite``: the step loop has just seen finite sums of qpos and qvel, which
