@@ -7,6 +7,8 @@ the frames of the same run. Prints figures; asserts nothing.
 
     .venv/bin/python benchmarks/bench_wrapper.py                 # synthetic env, 640x480, + MuJoCo if present
     .venv/bin/python benchmarks/bench_wrapper.py --env synthetic --steps 200 --shape 480 640
+    .venv/bin/python benchmarks/bench_wrapper.py --env grasp_perturb --shape 120 160 \
+        --params tactilereflex_gym/data/calibrated_soft_160x120.json    # the RL resolution
 """
 
 from __future__ import annotations
@@ -32,8 +34,12 @@ def _make(kind: str, shape: tuple[int, int]):
 
     from tactilereflex_gym.envs import register_envs
 
+    from tactilereflex_gym.sim.tactile import TactileConfig
+
     register_envs()
-    return gymnasium.make("TactileReflex/GraspPerturb-v0", cup="soft", disable_env_checker=True)
+    h, w = shape
+    return gymnasium.make("TactileReflex/GraspPerturb-v0", cup="soft", disable_env_checker=True,
+                          tactile=TactileConfig(width=w, height=h))
 
 
 def _ms(samples: list[float]) -> str:
