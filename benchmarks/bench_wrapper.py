@@ -33,7 +33,6 @@ def _make(kind: str, shape: tuple[int, int]):
     import gymnasium
 
     from tactilereflex_gym.envs import register_envs
-
     from tactilereflex_gym.sim.tactile import TactileConfig
 
     register_envs()
