@@ -281,7 +281,10 @@ class TactileSensorModel:
         rs, cs = self._pixels(roi)
         # one 2-channel (x, y) map per remap: half the upsampling calls of separate x/y maps
         maps = self.base_xy[rs, cs] - self._up(u, roi, True)
-        cv2.remap(self.gels_v[side], maps, None, cv2.INTER_LINEAR, dst=img[rs, cs], borderMode=cv2.BORDER_REFLECT)
+        view = img[rs, cs]
+        warped = cv2.remap(self.gels_v[side], maps, None, cv2.INTER_LINEAR, dst=view, borderMode=cv2.BORDER_REFLECT)
+        if warped is not view:  # an OpenCV that cannot write into a strided view returns a new array
+            view[...] = warped
         croi = self._bbox(depth > 0)
         rs, cs = self._pixels(croi)
         layer = self._contact_layer(c, depth, ux, uy, side, croi)
