@@ -32,19 +32,25 @@ def _update(h: Any, obs: dict, info: dict) -> None:
             h.update(np.ascontiguousarray(v, np.float64).tobytes())
 
 
-def calibration(size: tuple[int, int], steps: int) -> str:
-    # a 4 s static hold, so that liftoff, pushes and press-releases fall inside the rollout
-    env = gymnasium.make("TactileReflex/CalibrationProtocol-v0", static_hold_s=4.0,
-                         tactile=TactileConfig(width=size[0], height=size[1]))
+def _rollout(env: Any, act: Any, steps: int) -> str:
+    """Hash of up to ``steps`` steps of ``env`` from seed 0 under ``act(obs, info)``; closes ``env``."""
     obs, info = env.reset(seed=0)
-    grasp, h = ScriptedGrasp(effort=2500.0), hashlib.sha256()
+    h = hashlib.sha256()
     for _ in range(steps):
-        obs, _, term, trunc, info = env.step(grasp(env, None))
+        obs, _, term, trunc, info = env.step(act(obs, info))
         _update(h, obs, info)
         if term or trunc:
             break
     env.close()
     return h.hexdigest()[:16]
+
+
+def calibration(size: tuple[int, int], steps: int) -> str:
+    # a 4 s static hold, so that liftoff, pushes and press-releases fall inside the rollout
+    env = gymnasium.make("TactileReflex/CalibrationProtocol-v0", static_hold_s=4.0,
+                         tactile=TactileConfig(width=size[0], height=size[1]))
+    grasp = ScriptedGrasp(effort=2500.0)
+    return _rollout(env, lambda obs, info: grasp(env, None), steps)
 
 
 def pour(steps: int) -> str:
@@ -55,16 +61,8 @@ def pour(steps: int) -> str:
     params = str(shipped_params_path("soft").with_name("calibrated_soft_160x120.json"))
     cfg = LearningEnvConfig(params=params, tactile_resolution=(120, 160), policy_tactile_size=(120, 160))
     env = make_deploy_env(cfg, volume_ml=90.0)
-    obs, info = env.reset(seed=0)
     policy, _ = demo_policy(env.unwrapped.demo_trajectory(), cfg.control_hz)
-    h = hashlib.sha256()
-    for _ in range(steps):
-        obs, _, term, trunc, info = env.step(policy(obs, info))
-        _update(h, obs, info)
-        if term or trunc:
-            break
-    env.close()
-    return h.hexdigest()[:16]
+    return _rollout(env, policy, steps)
 
 
 def main() -> None:
