@@ -6,7 +6,7 @@ PIP    := $(VENV)/bin/pip
 STAMP  := $(VENV)/.installed
 export MUJOCO_GL ?= egl
 
-.PHONY: install demo test bench clean
+.PHONY: install demo test test-fast test-slow lint-imports bench clean
 
 $(STAMP): pyproject.toml
 	@# Headless GL for MuJoCo's scene camera (EGL from Mesa); skipped when already present.
@@ -25,8 +25,22 @@ install: $(STAMP)
 demo: $(STAMP)
 	$(PY) -m tactilereflex_gym.cli demo
 
-test: $(STAMP)
-	$(PY) -m pytest -q -x --durations=15
+# Fast tier first (everything but the MuJoCo episodes), then the slow tier.
+test: test-fast test-slow
+
+test-fast: $(STAMP)
+	$(PY) -m pytest -q -x -m "not slow" --durations=10
+
+test-slow: $(STAMP)
+	$(PY) -m pytest -q -x -m slow --durations=15
+
+# Layer contracts (pyproject.toml [tool.importlinter]) on the package as a wheel installs it: the
+# repository keeps wrappers/ and policies/ at its top level, so only the installed tree has the
+# real package layout for import-linter to read.
+LAYERS := build/layers
+lint-imports: $(STAMP)
+	rm -rf $(LAYERS) && $(PIP) install -q --no-deps --no-compile --target $(LAYERS) .
+	cd $(LAYERS) && PYTHONPATH=. $(abspath $(VENV))/bin/lint-imports --no-cache $(CURDIR)/pyproject.toml
 
 bench: $(STAMP)
 	for b in benchmarks/bench_*.py; do $(PY) $$b || exit 1; done

@@ -14,8 +14,8 @@ import warnings
 import numpy as np
 
 from tactilereflex_gym.hardware import protocol as P
-from tactilereflex_gym.hardware.grasp_scene import wait_until
-from tactilereflex_gym.hardware.testing import simulated_env
+from tactilereflex_gym.testing.grasp_scene import wait_until
+from tactilereflex_gym.testing.piper_fixtures import simulated_env
 
 FAULTS = {
     "can silence": ("node", dict(silent=True)),

@@ -23,8 +23,8 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import numpy as np  # noqa: E402
 
 from tactilereflex_gym.reflex import ReflexController, ReflexParams, TactileProxies  # noqa: E402
-from wrappers import TactileReflexWrapper  # noqa: E402
-from wrappers.synthetic_env import SyntheticGraspEnv  # noqa: E402
+from tactilereflex_gym.wrappers import TactileReflexWrapper  # noqa: E402
+from tactilereflex_gym.wrappers.synthetic_env import SyntheticGraspEnv  # noqa: E402
 
 
 def _make(kind: str, shape: tuple[int, int]):

@@ -54,9 +54,9 @@ def calibration(size: tuple[int, int], steps: int) -> str:
 
 
 def pour(steps: int) -> str:
-    from policies.learning_env import LearningEnvConfig, make_deploy_env
     from tactilereflex_gym.experiments.common import shipped_params_path
     from tactilereflex_gym.experiments.phase3_pour import demo_policy
+    from tactilereflex_gym.policies.learning_env import LearningEnvConfig, make_deploy_env
 
     params = str(shipped_params_path("soft").with_name("calibrated_soft_160x120.json"))
     cfg = LearningEnvConfig(params=params, tactile_resolution=(120, 160), policy_tactile_size=(120, 160))

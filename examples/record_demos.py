@@ -21,10 +21,10 @@ import sys
 
 import numpy as np
 
-from policies.demos import record_demonstrations
-from policies.demos_source import control_hz_of, demo_trajectory_of, mujoco_model_data
-from policies.learning_env import STUB_ENV_ID, LearningEnvConfig, make_base_env
-from policies.trajectory import JointTrajectory, TrajectoryPolicy
+from tactilereflex_gym.policies.demos import record_demonstrations
+from tactilereflex_gym.policies.demos_source import control_hz_of, demo_trajectory_of, mujoco_model_data
+from tactilereflex_gym.policies.learning_env import STUB_ENV_ID, LearningEnvConfig, make_base_env
+from tactilereflex_gym.policies.trajectory import JointTrajectory, TrajectoryPolicy
 from tactilereflex_gym.sim.conventions import TARGET_BODY
 
 
@@ -87,7 +87,7 @@ def replay_demonstrator(speed_range: tuple[float, float], nominal_angle: float):
 
 
 def scripted_demonstrator(tilt_range_deg: tuple[float, float]):
-    from policies.scripted_pour import ScriptedPourPolicy, TiltProfile
+    from tactilereflex_gym.policies.scripted_pour import ScriptedPourPolicy, TiltProfile
 
     def make(env, rng: np.random.Generator):
         profile = TiltProfile(tilt_deg=float(rng.uniform(*tilt_range_deg)))

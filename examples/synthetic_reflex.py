@@ -25,6 +25,7 @@ from tactilereflex_gym.reflex import (
     TactileProxies,
     calibrate_thresholds,
     estimate_noise_floor,
+    write_calibration,
 )
 from tactilereflex_gym.reflex.synthetic import synthetic_protocol
 
@@ -54,7 +55,7 @@ def calibrate(shape, seed: int, static_frames: int, out: str | None) -> ReflexPa
     h = result.heldout
     print(f"  theta_s held-out: TPR {h.detected}/{h.n_events} events, FPR {h.false_alarms}/{h.n_frames} frames")
     if out:
-        paths = result.write(out)
+        paths = write_calibration(result, out)
         print(f"  report written: {', '.join(str(p) for p in paths.values())}")
     return result.params
 

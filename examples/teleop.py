@@ -4,7 +4,7 @@
 
 Keys: w/s x, a/d y, r/f z, u/o roll, i/k pitch, j/l yaw, space close/open, q quit. The session's
 joint trajectory and grip intents are saved with --record and replay with TrajectoryPolicy
-(examples: policies.TrajectoryPolicy("runs/teleop_demo.npz")).
+(examples: tactilereflex_gym.policies.TrajectoryPolicy("runs/teleop_demo.npz")).
 """
 
 from __future__ import annotations
@@ -16,10 +16,10 @@ import time
 import gymnasium as gym
 
 import tactilereflex_gym  # noqa: F401  (registers the env ids)
-from policies.demos_source import control_hz_of
-from policies.teleop import KeyboardTeleop
-from policies.trajectory import TrajectoryRecorder
-from wrappers import TactileReflexWrapper
+from tactilereflex_gym.policies.demos_source import control_hz_of
+from tactilereflex_gym.policies.teleop import KeyboardTeleop
+from tactilereflex_gym.policies.trajectory import TrajectoryRecorder
+from tactilereflex_gym.wrappers import TactileReflexWrapper
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -4,7 +4,7 @@
         --epochs 20 --out runs/bc --eval-episodes 10
     python examples/train_bc.py --evaluate runs/bc --eval-env-kwargs '{"volume_ml": 90}' --reflex off
 
-Writes runs/bc/bc_model.pt + bc_spec.json (load with policies.bc.BCPolicy) and
+Writes runs/bc/bc_model.pt + bc_spec.json (load with tactilereflex_gym.policies.bc.BCPolicy) and
 runs/bc/bc_report.json (loss per epoch, evaluation success rate, deformations, drops).
 """
 
@@ -16,10 +16,10 @@ import sys
 import time
 from pathlib import Path
 
-from policies.bc import DEFAULT_FEATURES, FEATURES, BCPolicy, save_bc_bundle, train_bc
-from policies.demos import dataset_summary, load_demonstrations
-from policies.evaluation import evaluate_policy
-from policies.learning_env import LearningEnvConfig
+from tactilereflex_gym.policies.bc import DEFAULT_FEATURES, FEATURES, BCPolicy, save_bc_bundle, train_bc
+from tactilereflex_gym.policies.demos import dataset_summary, load_demonstrations
+from tactilereflex_gym.policies.evaluation import evaluate_policy
+from tactilereflex_gym.policies.learning_env import LearningEnvConfig
 
 
 def _evaluate(policy: BCPolicy, cfg: LearningEnvConfig, args: argparse.Namespace, env_kwargs: dict) -> dict:

@@ -6,7 +6,7 @@
     python examples/train_pour.py --evaluate runs/pour_on/checkpoints/ppo_100000_steps.zip \
         --stochastic --eval-reflex on --eval-episodes 40 --seed 300
 
-Outputs (per run): final/ and best/ policy bundles (load with policies.SB3Policy), checkpoints/,
+Outputs (per run): final/ and best/ policy bundles (load with tactilereflex_gym.policies.SB3Policy), checkpoints/,
 tb/ (tensorboard --logdir runs), eval/evaluations.npz, training_episodes.csv, summary.json.
 See docs/learning.md.
 """
@@ -18,9 +18,9 @@ import dataclasses
 import json
 import sys
 
-from policies.evaluation import evaluate_policy
-from policies.learning_report import compare_runs
-from policies.rl_training import add_arguments, train
+from tactilereflex_gym.policies.evaluation import evaluate_policy
+from tactilereflex_gym.policies.learning_report import compare_runs
+from tactilereflex_gym.policies.rl_training import add_arguments, train
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -48,7 +48,7 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _evaluate(args: argparse.Namespace) -> int:
-    from policies import SB3Policy
+    from tactilereflex_gym.policies import SB3Policy
 
     try:
         policy = SB3Policy(args.evaluate, deterministic=not args.stochastic)

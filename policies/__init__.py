@@ -1,7 +1,7 @@
 """High-level policies: trajectory replay, scripted pour, teleoperation, SB3 models, behaviour cloning.
 
 Every policy has ``reset(seed=None)`` and ``act(obs, info=None) -> np.ndarray`` returning the env's
-``Box(8)`` action ``[arm 6, stroke m, effort counts]``; put ``wrappers.TactileReflexWrapper`` beneath
+``Box(8)`` action ``[arm 6, stroke m, effort counts]``; put ``tactilereflex_gym.wrappers.TactileReflexWrapper`` beneath
 the env and the reflex rewrites the gripper part. See docs/learning.md.
 """
 
@@ -38,4 +38,4 @@ def __getattr__(name: str) -> Any:
         from .bc import BCPolicy
 
         return BCPolicy
-    raise AttributeError(f"module 'policies' has no attribute {name!r}")
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

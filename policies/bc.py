@@ -15,7 +15,7 @@ their actions do not depend on the gripper reading, the proxies or the images; g
 a cloned policy latches on to them instead (copycat: the measured opening predicts the next grip
 intent, so the clone never closes; the measured joints predict the next target, so the arm runs
 off). Feeding the joints works only with demonstrations recorded with arm noise (DART,
-:func:`policies.demos.record_demonstrations`), whose labels say how to come back. docs/learning.md
+:func:`tactilereflex_gym.policies.demos.record_demonstrations`), whose labels say how to come back. docs/learning.md
 has the measured ablation.
 """
 

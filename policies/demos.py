@@ -1,6 +1,6 @@
 """Record demonstrations under the reflex into a local Minari dataset, and read them back.
 
-What is stored per step: the *policy observation* (:mod:`policies.observations`, tactile frames
+What is stored per step: the *policy observation* (:mod:`tactilereflex_gym.policies.observations`, tactile frames
 downsampled by the env's ``policy_tactile_size``), the env action the demonstrator sent (before the
 reflex rewrote the gripper part: it is the intent a learner should imitate, the reflex stays
 beneath at deployment), reward, termination and a fixed set of scalar infos (:data:`INFO_KEYS`).

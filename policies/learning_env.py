@@ -7,7 +7,7 @@ Stack (bottom to top)::
     PolicyObservationWrapper(mode)                 tactile or lowdim features + phase
     NormalizedActionWrapper(ActionMapping)         [-1, 1]^8 for SB3 (absolute or residual-to-demo)
 
-``env_id="stub"`` builds :class:`policies.contract_stub.ContractStubEnv` instead of Pour-v0 (tests,
+``env_id="stub"`` builds :class:`tactilereflex_gym.policies.contract_stub.ContractStubEnv` instead of Pour-v0 (tests,
 dry runs without MuJoCo).
 """
 
@@ -28,7 +28,7 @@ STUB_ENV_ID = "stub"
 POUR_ENV_ID = "TactileReflex/Pour-v0"
 
 ERR_WRAPPER_MISSING = (
-    "the reflex wrapper (wrappers.TactileReflexWrapper) is not importable: {exc}. It is needed for "
+    "the reflex wrapper (tactilereflex_gym.wrappers.TactileReflexWrapper) is not importable: {exc}. It is needed for "
     "--reflex on and for the lowdim observation; use --reflex off with --obs tactile to run without it"
 )
 
@@ -90,7 +90,7 @@ def wrap_reflex(env: gym.Env, cfg: LearningEnvConfig) -> gym.Env:
     if not need:
         return env
     try:
-        from wrappers import TactileReflexWrapper
+        from tactilereflex_gym.wrappers import TactileReflexWrapper
     except ImportError as exc:
         raise ImportError(ERR_WRAPPER_MISSING.format(exc=exc)) from exc
     return TactileReflexWrapper(

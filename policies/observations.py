@@ -1,6 +1,6 @@
 """What a learned policy observes: a deterministic function of the env's observation and info.
 
-Two modes, shared by training (as a wrapper) and deployment (:class:`policies.SB3Policy`), so a model
+Two modes, shared by training (as a wrapper) and deployment (:class:`tactilereflex_gym.policies.SB3Policy`), so a model
 sees exactly the same features in both:
 
 * ``"tactile"``: ``arm_qpos`` (rad), ``gripper`` scaled to [0, 1] (stroke / 0.07 m, effort / 5000),
@@ -34,7 +34,7 @@ ERR_OBS_KEYS = (
 )
 ERR_NO_PROXIES = (
     "the 'lowdim' observation reads info['reflex']['proxies'], which this env does not report: "
-    "wrap the env in wrappers.TactileReflexWrapper (enabled=True or False) before PolicyObservation"
+    "wrap the env in tactilereflex_gym.wrappers.TactileReflexWrapper (enabled=True or False) before PolicyObservation"
 )
 ERR_HORIZON = "horizon must be a positive number of steps; got {h!r}"
 

@@ -1,6 +1,6 @@
 """PPO / SAC on Pour-v0 with (or without) the reflex as safety layer: the engine of examples/train_pour.py.
 
-Outputs in ``out/``: ``final/`` and ``best/`` policy bundles (:mod:`policies.sb3_policy`),
+Outputs in ``out/``: ``final/`` and ``best/`` policy bundles (:mod:`tactilereflex_gym.policies.sb3_policy`),
 ``checkpoints/``, ``tb/`` (TensorBoard), ``eval/evaluations.npz`` (EvalCallback, with successes),
 ``training_episodes.csv`` (:class:`SafetyStatsCallback`) and ``summary.json``.
 """

@@ -35,7 +35,7 @@ ERR_BUNDLE_MISSING = (
 ERR_ALGO = "unknown SB3 algorithm {algo!r} in {path}: supported {choices}"
 ERR_OBS_SPACE_MISMATCH = (
     "the env's observation space does not match the one the model was trained on ({detail}); "
-    "build the env with the bundle's config (policies.learning_env.make_deploy_env(policy.config))"
+    "build the env with the bundle's config (tactilereflex_gym.policies.learning_env.make_deploy_env(policy.config))"
 )
 
 

@@ -1,6 +1,6 @@
 """The gripper/tactile contract shared by the MuJoCo and the real-robot envs.
 
-An env that the :class:`wrappers.TactileReflexWrapper` can sit on declares, on its unwrapped
+An env that the :class:`tactilereflex_gym.wrappers.TactileReflexWrapper` can sit on declares, on its unwrapped
 instance:
 
 * ``gripper_tactile_contract``: a :class:`GripperTactileContract` saying where the gripper

@@ -23,6 +23,8 @@ from tactilereflex_gym.reflex.proxies import RESOLUTION_NOTE, WARN_RESOLUTION, T
 from tactilereflex_gym.sim.tactile import TactileConfig, TactileSensorModel
 from tactilereflex_gym.sim.tactile_testscene import build_test_scene
 
+pytestmark = pytest.mark.slow  # the Phase 1 protocol in MuJoCo
+
 HZ = 12.0
 SLIP_SPEED = 0.001  # m/s, the sim envs' slip label
 
@@ -204,7 +206,7 @@ def test_cli_rejects_a_bad_resolution(capsys):
 
 def test_cli_real_delegates_to_the_hardware_module(monkeypatch, tmp_path):
     seen = {}
-    fake = types.ModuleType("tactilereflex_gym.hardware.real_calibration")
+    fake = types.ModuleType("tactilereflex_gym.apps.real_calibration")
 
     def run_real_calibration(args):
         seen.update(vars(args))
@@ -212,7 +214,7 @@ def test_cli_real_delegates_to_the_hardware_module(monkeypatch, tmp_path):
 
     fake.run_real_calibration = run_real_calibration
     fake.add_real_calibration_args = lambda parser: None
-    monkeypatch.setitem(sys.modules, "tactilereflex_gym.hardware.real_calibration", fake)
+    monkeypatch.setitem(sys.modules, "tactilereflex_gym.apps.real_calibration", fake)
     rc = cli_main(["calibrate", "--real", "--cup", "soft", "--out", str(tmp_path), "--can-channel", "can1",
                    "--cameras", "2", "3"])
     assert rc == 0 and seen["can_channel"] == "can1" and seen["cameras"] == ["2", "3"]

@@ -11,9 +11,10 @@ from tactilereflex_gym.experiments import phase1_calibration as ph1
 from tactilereflex_gym.reflex import ReflexParams
 from tactilereflex_gym.sim.tactile import TactileConfig
 
+pytestmark = pytest.mark.slow  # the Phase 1 protocol in MuJoCo
+
 
 def test_sim_protocol_calibrates_and_writes_loadable_params(tmp_path):
-    pytest.importorskip("tactilereflex_gym.envs.calibration_env")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # few-samples warnings: this run is deliberately short
         result, paths = ph1.run_sim_calibration(

@@ -12,11 +12,11 @@ import pytest
 from tactilereflex_gym.experiments import report
 from tactilereflex_gym.experiments.phase2_ablation import run_ablation
 from tactilereflex_gym.experiments.phase3_pour import run_pour
+from tactilereflex_gym.policies.trajectory import JointTrajectory
 from tactilereflex_gym.reflex.params import ReflexParams
+from tactilereflex_gym.wrappers.synthetic_env import SyntheticGraspEnv
 
-pytest.importorskip("wrappers.synthetic_env")
-from policies.trajectory import JointTrajectory  # noqa: E402
-from wrappers.synthetic_env import SyntheticGraspEnv  # noqa: E402
+pytestmark = pytest.mark.slow  # Phase 2/3 trials in MuJoCo
 
 FAKE_ID = f"{__name__}:FakeExperimentEnv"
 

@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 from tactilereflex_gym.hardware import protocol as P
-from tactilereflex_gym.hardware.grasp_scene import wait_until
 from tactilereflex_gym.hardware.piper_link import CAN_UP_HINT, PiperLink
-from tactilereflex_gym.hardware.sim_node import SimulatedPiperNode
-from tactilereflex_gym.hardware.testing import sdk_singletons, unique_channel
+from tactilereflex_gym.testing.grasp_scene import wait_until
+from tactilereflex_gym.testing.piper_fixtures import sdk_singletons, unique_channel
+from tactilereflex_gym.testing.sim_node import SimulatedPiperNode
 
 
 @pytest.fixture

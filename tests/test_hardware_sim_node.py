@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 from tactilereflex_gym.hardware import protocol as P
-from tactilereflex_gym.hardware.grasp_scene import wait_until
-from tactilereflex_gym.hardware.sim_node import SimulatedPiperNode
-from tactilereflex_gym.hardware.testing import leaked_threads, live_threads, unique_channel
+from tactilereflex_gym.testing.grasp_scene import wait_until
+from tactilereflex_gym.testing.piper_fixtures import leaked_threads, live_threads, unique_channel
+from tactilereflex_gym.testing.sim_node import SimulatedPiperNode
 
 
 @pytest.fixture

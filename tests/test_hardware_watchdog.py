@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 from tactilereflex_gym.hardware import protocol as P
-from tactilereflex_gym.hardware.grasp_scene import wait_until
 from tactilereflex_gym.hardware.piper_link import LinkHealth
-from tactilereflex_gym.hardware.testing import simulated_env
 from tactilereflex_gym.hardware.watchdog import FrameHealth, SafetyFault, Watchdog, WatchdogConfig
+from tactilereflex_gym.testing.grasp_scene import wait_until
+from tactilereflex_gym.testing.piper_fixtures import simulated_env
 
 DETECT_S = 0.150
 # Each fault test keeps the production limit of the check under test and relaxes the other liveness

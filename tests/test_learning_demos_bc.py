@@ -5,9 +5,16 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from policies import TrajectoryPolicy
-from policies.bc import ERR_FEATURES, WARN_COPYCAT, BCPolicy, dataset_arrays, save_bc_bundle, train_bc
-from policies.demos import (
+from tactilereflex_gym.policies import TrajectoryPolicy
+from tactilereflex_gym.policies.bc import (
+    ERR_FEATURES,
+    WARN_COPYCAT,
+    BCPolicy,
+    dataset_arrays,
+    save_bc_bundle,
+    train_bc,
+)
+from tactilereflex_gym.policies.demos import (
     ERR_ARM_NOISE,
     ERR_DATASET_EXISTS,
     ERR_DATASET_ID,
@@ -15,9 +22,9 @@ from policies.demos import (
     load_demonstrations,
     record_demonstrations,
 )
-from policies.evaluation import evaluate_policy
-from policies.learning_env import LearningEnvConfig, make_deploy_env
-from policies.observations import PolicyObservationWrapper
+from tactilereflex_gym.policies.evaluation import evaluate_policy
+from tactilereflex_gym.policies.learning_env import LearningEnvConfig, make_deploy_env
+from tactilereflex_gym.policies.observations import PolicyObservationWrapper
 from tactilereflex_gym.reflex import ReflexParams
 
 DATASET = "tactilereflex/stub-replay-v0"
@@ -146,7 +153,7 @@ def _codec_data(n=50, seed=0):
 
 @pytest.mark.parametrize("mode", ["absolute", "offset"])
 def test_bc_codec_round_trips_the_demonstrated_actions(mode):
-    from policies.bc import BCActionCodec
+    from tactilereflex_gym.policies.bc import BCActionCodec
 
     actions, qpos, low, high = _codec_data()
     codec = BCActionCodec.fit(actions, qpos, low, high, arm_mode=mode)
@@ -162,7 +169,7 @@ def test_bc_codec_round_trips_the_demonstrated_actions(mode):
 def test_bc_absolute_targets_cannot_run_away_from_the_demonstrated_range():
     # offsets integrate: a constant network bias walks the joint away from anything demonstrated
     # (the base joint reached 3.3 rad that way); absolute targets stay inside the demonstrated range
-    from policies.bc import ERR_ARM_MODE, BCActionCodec
+    from tactilereflex_gym.policies.bc import ERR_ARM_MODE, BCActionCodec
 
     actions, qpos, low, high = _codec_data()
     absolute = BCActionCodec.fit(actions, qpos, low, high, arm_mode="absolute")

@@ -40,7 +40,7 @@ def test_record_then_bc(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "reflex off, env {'episode_s': 2.0}" in out and "BC evaluation (1 episodes" in out
     _run("train_bc.py", "--evaluate", str(tmp_path / "missing"), code=2)
-    from policies.bc import BC_MODEL_FILE, BC_SPEC_FILE, ERR_BC_BUNDLE
+    from tactilereflex_gym.policies.bc import BC_MODEL_FILE, BC_SPEC_FILE, ERR_BC_BUNDLE
 
     missing = ERR_BC_BUNDLE.format(path=tmp_path / "missing", missing=[BC_MODEL_FILE, BC_SPEC_FILE])
     assert missing in capsys.readouterr().err
@@ -70,7 +70,7 @@ def test_train_pour_cli_and_compare(tmp_path, capsys):
     finally:
         sys.argv = ["pytest"]
     assert exc.value.code == 2
-    from policies.sb3_policy import ERR_BUNDLE_MISSING
+    from tactilereflex_gym.policies.sb3_policy import ERR_BUNDLE_MISSING
 
     expected = ERR_BUNDLE_MISSING.format(path=tmp_path / "missing", missing=["model.zip", "policy_spec.json"])
     assert expected in capsys.readouterr().err

@@ -7,12 +7,12 @@ import argparse
 import numpy as np
 import pytest
 
-pytest.importorskip("tactilereflex_gym.envs.pour_env", reason="Pour-v0 not in this build yet")
+from tactilereflex_gym.policies import ScriptedPourPolicy, TrajectoryPolicy
+from tactilereflex_gym.policies.demos_source import control_hz_of, demo_trajectory_of
+from tactilereflex_gym.policies.learning_env import LearningEnvConfig, make_deploy_env
+from tactilereflex_gym.policies.rl_training import add_arguments, train
 
-from policies import ScriptedPourPolicy, TrajectoryPolicy  # noqa: E402
-from policies.demos_source import control_hz_of, demo_trajectory_of  # noqa: E402
-from policies.learning_env import LearningEnvConfig, make_deploy_env  # noqa: E402
-from policies.rl_training import add_arguments, train  # noqa: E402
+pytestmark = pytest.mark.slow  # pour episodes in MuJoCo
 
 # 160x120 frames keep the smoke runs quick; success is not asserted here (thresholds not calibrated at that size).
 CFG = LearningEnvConfig(reflex=True, obs_mode="lowdim", policy_tactile_size=(48, 64), tactile_resolution=(120, 160))

@@ -9,12 +9,12 @@ import json
 import numpy as np
 import pytest
 
-from policies import SB3Policy
-from policies.learning_env import make_deploy_env, make_learning_env
-from policies.learning_report import compare_runs
-from policies.rl_training import add_arguments, train
-from policies.safety_stats import EPISODES_CSV
-from policies.sb3_policy import ERR_BUNDLE_MISSING
+from tactilereflex_gym.policies import SB3Policy
+from tactilereflex_gym.policies.learning_env import make_deploy_env, make_learning_env
+from tactilereflex_gym.policies.learning_report import compare_runs
+from tactilereflex_gym.policies.rl_training import add_arguments, train
+from tactilereflex_gym.policies.safety_stats import EPISODES_CSV
+from tactilereflex_gym.policies.sb3_policy import ERR_BUNDLE_MISSING
 
 
 def _args(tmp_path, name, *extra):

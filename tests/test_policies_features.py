@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from policies.actions import ERR_RESIDUAL_NEEDS_DEMO, ActionMapping, NormalizedActionWrapper
-from policies.contract_stub import ContractStubEnv
-from policies.observations import (
+from tactilereflex_gym.policies.actions import ERR_RESIDUAL_NEEDS_DEMO, ActionMapping, NormalizedActionWrapper
+from tactilereflex_gym.policies.contract_stub import ContractStubEnv
+from tactilereflex_gym.policies.observations import (
     ERR_NO_PROXIES,
     PROXY_FEATURES,
     PolicyObservation,

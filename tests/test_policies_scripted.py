@@ -6,15 +6,14 @@ import mujoco
 import numpy as np
 import pytest
 
-from policies.contract_stub import ContractStubEnv
-from policies.scripted_pour import IK_TOLERANCE, ScriptedPourPolicy, TiltProfile
+from tactilereflex_gym.policies.contract_stub import ContractStubEnv
+from tactilereflex_gym.policies.scripted_pour import IK_TOLERANCE, ScriptedPourPolicy, TiltProfile
 
 
 @pytest.fixture(scope="module")
 def scene():
     """Pour-v0 after reset (the policy only reads its MuJoCo model and state)."""
-    pytest.importorskip("tactilereflex_gym.envs.pour_env", reason="Pour-v0 not in this build yet")
-    from policies.learning_env import LearningEnvConfig, make_base_env
+    from tactilereflex_gym.policies.learning_env import LearningEnvConfig, make_base_env
 
     env = make_base_env(LearningEnvConfig(tactile_resolution=(120, 160)))
     env.reset(seed=0)

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from policies.contract_stub import ContractStubEnv
-from policies.teleop import (
+from tactilereflex_gym.policies.contract_stub import ContractStubEnv
+from tactilereflex_gym.policies.teleop import (
     KeyboardTeleop,
     QueueKeySource,
     SixDofTeleop,

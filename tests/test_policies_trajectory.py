@@ -7,8 +7,8 @@ import re
 import numpy as np
 import pytest
 
-from policies.contract_stub import ContractStubEnv
-from policies.trajectory import (
+from tactilereflex_gym.policies.contract_stub import ContractStubEnv
+from tactilereflex_gym.policies.trajectory import (
     ERR_RECORD_EMPTY,
     ERR_SPEED,
     JointTrajectory,

@@ -2,7 +2,7 @@
 
 import pytest
 
-from tactilereflex_gym.hardware.real_calibration import (
+from tactilereflex_gym.apps.real_calibration import (
     STEPS,
     ConsolePrompter,
     _cameras_from_args,
@@ -10,7 +10,7 @@ from tactilereflex_gym.hardware.real_calibration import (
     _size_from_args,
     run_real_calibration,
 )
-from tactilereflex_gym.hardware.testing import leaked_threads, live_threads, sdk_singletons
+from tactilereflex_gym.testing.piper_fixtures import leaked_threads, live_threads, sdk_singletons
 
 
 def _parse(*argv):

@@ -6,9 +6,11 @@ import json
 
 import pytest
 
-from tactilereflex_gym.hardware.dry_run import run_dry_run
-from tactilereflex_gym.hardware.real_calibration import run_real_calibration
-from tactilereflex_gym.hardware.testing import RELAXED_LIVENESS
+from tactilereflex_gym.apps.dry_run import run_dry_run
+from tactilereflex_gym.apps.real_calibration import run_real_calibration
+from tactilereflex_gym.testing.piper_fixtures import RELAXED_LIVENESS
+
+pytestmark = pytest.mark.slow  # whole dry-run sessions on the simulated Piper node
 
 # Liveness timing is tested in test_hardware_watchdog.py; here a loaded CI core must not end the
 # grasp early, so the liveness limits are relaxed (every other check stays as in production).

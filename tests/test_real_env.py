@@ -10,9 +10,9 @@ from tactilereflex_gym.contract import PIPER_JOINT_LIMITS_RAD, GripperTactileCon
 from tactilereflex_gym.envs.piper_env import ERR_ARM_MODE, PiperEnv
 from tactilereflex_gym.hardware.cameras import ERR_CAMERA_OPEN
 from tactilereflex_gym.hardware.frames import PlaybackSource
-from tactilereflex_gym.hardware.grasp_scene import wait_until
 from tactilereflex_gym.hardware.piper_link import CAN_UP_HINT
-from tactilereflex_gym.hardware.testing import (
+from tactilereflex_gym.testing.grasp_scene import wait_until
+from tactilereflex_gym.testing.piper_fixtures import (
     RELAXED_LIVENESS,
     simulated_env,
     unique_channel,

@@ -15,6 +15,7 @@ from tactilereflex_gym.reflex import (
     TactileProxies,
     calibrate_thresholds,
     estimate_noise_floor,
+    write_calibration,
 )
 from tactilereflex_gym.reflex import calibration as cal
 from tactilereflex_gym.reflex.synthetic import synthetic_protocol
@@ -92,7 +93,7 @@ def test_theta_c_and_f_stop_rules(result):
 
 
 def test_params_are_valid_and_round_trip(result, tmp_path):
-    paths = result.write(tmp_path)
+    paths = write_calibration(result, tmp_path)
     assert set(paths) == {"params", "text", "markdown", "png"}
     loaded = ReflexParams.load(paths["params"])
     assert loaded == result.params
@@ -189,4 +190,4 @@ def test_end_to_end_on_synthetic_protocol(tmp_path):
     assert res.heldout.fpr == 0.0
     assert res.params.theta_q < res.params.theta_s < min(res.samples["slip_peaks"])
     assert res.params.theta_c < 0 and res.params.f_stop < res.params.f_lim
-    assert res.write(tmp_path / "out")["png"].exists()
+    assert write_calibration(res, tmp_path / "out")["png"].exists()

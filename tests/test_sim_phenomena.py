@@ -11,6 +11,8 @@ from tactilereflex_gym.sim.protocol import ForceEvent, Protocol
 from tactilereflex_gym.sim.tactile import TactileConfig, TactileSensorModel
 from tactilereflex_gym.sim.world import SimWorld, grasped_hold
 
+pytestmark = pytest.mark.slow  # the physical phenomena, each a MuJoCo episode
+
 
 def _close(w: SimWorld, effort: float, max_s: float = 1.5) -> None:
     """Close 2 mm per 1/12 s at ``effort`` until both pads touch, then hold the measured stroke."""

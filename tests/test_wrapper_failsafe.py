@@ -9,8 +9,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from wrappers import TactileReflexWrapper
-from wrappers.reflex_wrapper import (
+from tactilereflex_gym.wrappers import TactileReflexWrapper
+from tactilereflex_gym.wrappers.reflex_wrapper import (
     ERR_ACTION_SHAPE,
     ERR_ARM_NOT_FINITE,
     ERR_RESET_FRAMES,
@@ -21,7 +21,7 @@ from wrappers.reflex_wrapper import (
     FAULT_MISMATCH,
     FAULT_MISSING,
 )
-from wrappers.synthetic_env import SyntheticGraspEnv
+from tactilereflex_gym.wrappers.synthetic_env import SyntheticGraspEnv
 
 FAULT_OF = {
     "missing": FAULT_MISSING,

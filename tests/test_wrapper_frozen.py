@@ -7,9 +7,9 @@ import re
 import numpy as np
 import pytest
 
-from wrappers import FrozenEffortWrapper, TactileReflexWrapper
-from wrappers.frozen_effort import ERR_HOLD_S
-from wrappers.synthetic_env import SyntheticGraspEnv
+from tactilereflex_gym.wrappers import FrozenEffortWrapper, TactileReflexWrapper
+from tactilereflex_gym.wrappers.frozen_effort import ERR_HOLD_S
+from tactilereflex_gym.wrappers.synthetic_env import SyntheticGraspEnv
 
 
 def action(stroke: float, effort: float) -> np.ndarray:
@@ -79,7 +79,7 @@ def test_constructor_arguments_are_recorded():
 
 
 def test_frozen_telemetry_columns():
-    from wrappers import TelemetryRecorder
+    from tactilereflex_gym.wrappers import TelemetryRecorder
 
     env = FrozenEffortWrapper(SyntheticGraspEnv(), params="soft", hold_s=2.0)
     rec = TelemetryRecorder(params=env.params)

@@ -13,11 +13,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-pytest.importorskip("tactilereflex_gym.envs.grasp_perturb_env")
+from tactilereflex_gym.experiments.common import trial_seeds
+from tactilereflex_gym.reflex import ReflexParams
+from tactilereflex_gym.wrappers import TactileReflexWrapper
 
-from tactilereflex_gym.experiments.common import trial_seeds  # noqa: E402
-from tactilereflex_gym.reflex import ReflexParams  # noqa: E402
-from wrappers import TactileReflexWrapper  # noqa: E402
+pytestmark = pytest.mark.slow  # MuJoCo episodes behind the wrapper
 
 ENV_ID = "TactileReflex/GraspPerturb-v0"
 N_SEEDS = 3

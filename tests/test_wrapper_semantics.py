@@ -10,9 +10,9 @@ import pytest
 
 from tactilereflex_gym.contract import ERR_NO_CONTRACT
 from tactilereflex_gym.reflex import ReflexParams
-from wrappers import TactileReflexWrapper
-from wrappers.reflex_wrapper import ERR_ACTION_SPACE, ERR_MARGIN, ERR_STALE_LIMIT, STATE_OFF
-from wrappers.synthetic_env import SyntheticGraspEnv
+from tactilereflex_gym.wrappers import TactileReflexWrapper
+from tactilereflex_gym.wrappers.reflex_wrapper import ERR_ACTION_SPACE, ERR_MARGIN, ERR_STALE_LIMIT, STATE_OFF
+from tactilereflex_gym.wrappers.synthetic_env import SyntheticGraspEnv
 
 
 def pattern(template: str) -> str:
@@ -229,7 +229,7 @@ def test_same_seed_same_episode():
 
 
 def test_double_wrapping_warns():
-    from wrappers.reflex_wrapper import WARN_DOUBLE_WRAP
+    from tactilereflex_gym.wrappers.reflex_wrapper import WARN_DOUBLE_WRAP
 
     inner = TactileReflexWrapper(SyntheticGraspEnv(), params="soft")
     with pytest.warns(UserWarning, match=pattern(WARN_DOUBLE_WRAP)):
@@ -237,7 +237,7 @@ def test_double_wrapping_warns():
 
 
 def test_missing_control_hz_warns_and_defaults():
-    from wrappers.reflex_wrapper import DEFAULT_CONTROL_HZ, WARN_NO_CONTROL_HZ
+    from tactilereflex_gym.wrappers.reflex_wrapper import DEFAULT_CONTROL_HZ, WARN_NO_CONTROL_HZ
 
     base = SyntheticGraspEnv()
     del base.control_hz

@@ -9,10 +9,15 @@ import pytest
 from matplotlib.figure import Figure
 
 from tactilereflex_gym.reflex import ReflexParams
-from wrappers import TactileReflexWrapper, TelemetryRecorder, plot_reflex_timeseries, read_telemetry
-from wrappers.plotting import ERR_COLUMNS, WARN_NO_PARAMS
-from wrappers.synthetic_env import SyntheticGraspEnv
-from wrappers.telemetry import ERR_EMPTY, ERR_NO_REFLEX, meta_path
+from tactilereflex_gym.wrappers import (
+    TactileReflexWrapper,
+    TelemetryRecorder,
+    plot_reflex_timeseries,
+    read_telemetry,
+)
+from tactilereflex_gym.wrappers.plotting import ERR_COLUMNS, WARN_NO_PARAMS
+from tactilereflex_gym.wrappers.synthetic_env import SyntheticGraspEnv
+from tactilereflex_gym.wrappers.telemetry import ERR_EMPTY, ERR_NO_REFLEX, meta_path
 
 
 @pytest.fixture(scope="module")

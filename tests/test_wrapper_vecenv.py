@@ -7,8 +7,8 @@ import pickle
 import numpy as np
 import pytest
 
-from wrappers import FrozenEffortWrapper, TactileReflexWrapper
-from wrappers.synthetic_env import SyntheticGraspEnv
+from tactilereflex_gym.wrappers import FrozenEffortWrapper, TactileReflexWrapper
+from tactilereflex_gym.wrappers.synthetic_env import SyntheticGraspEnv
 
 
 def make_env():

@@ -1,13 +1,9 @@
 """Gymnasium wrappers: the TactileReflex safety layer, the frozen-effort baseline, telemetry."""
 
-import os
-
-os.environ.setdefault("MUJOCO_GL", "egl")
-
-from wrappers.frozen_effort import FrozenEffortWrapper  # noqa: E402
-from wrappers.plotting import plot_reflex_timeseries  # noqa: E402
-from wrappers.reflex_wrapper import TactileReflexWrapper  # noqa: E402
-from wrappers.telemetry import TelemetryRecorder, read_telemetry  # noqa: E402
+from tactilereflex_gym.wrappers.frozen_effort import FrozenEffortWrapper
+from tactilereflex_gym.wrappers.plotting import plot_reflex_timeseries
+from tactilereflex_gym.wrappers.reflex_wrapper import TactileReflexWrapper
+from tactilereflex_gym.wrappers.telemetry import TelemetryRecorder, read_telemetry
 
 __all__ = [
     "FrozenEffortWrapper",

@@ -14,7 +14,7 @@ from typing import Any
 import gymnasium
 
 from tactilereflex_gym.reflex import ReflexParams, ReflexState
-from wrappers.reflex_wrapper import STATE_FROZEN, TactileReflexWrapper
+from tactilereflex_gym.wrappers.reflex_wrapper import STATE_FROZEN, TactileReflexWrapper
 
 ERR_HOLD_S = "hold_s={value!r} must be a finite number of seconds > 0"
 

@@ -17,7 +17,12 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from tactilereflex_gym.reflex import ReflexParams
-from wrappers.telemetry import TelemetryRecorder, _columns_to_arrays, flatten_reflex_info, read_telemetry
+from tactilereflex_gym.wrappers.telemetry import (
+    TelemetryRecorder,
+    _columns_to_arrays,
+    flatten_reflex_info,
+    read_telemetry,
+)
 
 ERR_DATA = (
     "plot_reflex_timeseries needs a TelemetryRecorder, a telemetry CSV path, a dict of columns or a "

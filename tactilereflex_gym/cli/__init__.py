@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 
 SUBCOMMANDS = ("demo", "calibrate", "ablation", "pour", "real", "bench")
@@ -28,6 +29,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    # An application may pick the GL backend for the user: the runners render the scene camera
+    # headless, and MuJoCo reads MUJOCO_GL when it is first imported.
+    os.environ.setdefault("MUJOCO_GL", "egl")
     args = build_parser().parse_args(argv)
     return int(args.func(args) or 0)
 

@@ -38,7 +38,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     real.add_argument("--can-channel", default="can0", help="SocketCAN channel of the Piper")
     real.add_argument("--cameras", nargs=2, type=str, default=None, metavar=("LEFT", "RIGHT"),
                       help="left and right tactile cameras: OpenCV indices, /dev/videoN paths or video files")
-    from tactilereflex_gym.hardware.real_calibration import add_real_calibration_args
+    from tactilereflex_gym.apps.real_calibration import add_real_calibration_args
 
     add_real_calibration_args(real)
     p.set_defaults(func=run)
@@ -47,7 +47,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 def run(args: argparse.Namespace) -> int:
     if args.real:
-        from tactilereflex_gym.hardware.real_calibration import run_real_calibration
+        from tactilereflex_gym.apps.real_calibration import run_real_calibration
 
         try:
             return int(run_real_calibration(args) or 0)

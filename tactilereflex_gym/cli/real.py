@@ -38,7 +38,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 def run(args: argparse.Namespace) -> int:
     if args.verbose:
         logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s: %(message)s")
-    from tactilereflex_gym.hardware.dry_run import run_dry_run, run_grasp_session
+    from tactilereflex_gym.apps.dry_run import run_dry_run, run_grasp_session
 
     if args.dry_run:
         size = tuple(args.tactile_size) if args.tactile_size else (120, 160)
@@ -50,7 +50,7 @@ def run(args: argparse.Namespace) -> int:
         print(ERR_NEED_CONFIRM)
         return 2
     from tactilereflex_gym.envs.piper_env import PiperEnv
-    from wrappers import TactileReflexWrapper
+    from tactilereflex_gym.wrappers import TactileReflexWrapper
 
     size = tuple(args.tactile_size) if args.tactile_size else (480, 640)
     with PiperEnv(can_channel=args.can, can_bustype="socketcan", cameras=(args.left_camera, args.right_camera),

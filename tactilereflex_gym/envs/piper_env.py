@@ -1,7 +1,7 @@
 """``TactileReflex/PiperReal-v0``: the real AgileX Piper with two USB tactile cameras.
 
 Same action/observation spaces and gripper/tactile contract as the MuJoCo envs
-(docs/interfaces.md section 2), so a policy and the :class:`wrappers.TactileReflexWrapper` move
+(docs/interfaces.md section 2), so a policy and the :class:`tactilereflex_gym.wrappers.TactileReflexWrapper` move
 between them unchanged. Arm mode ``"joint"`` only: absolute joint targets (rad), clipped to the
 joint limits and to ``max_joint_step`` rad per step from the last target.
 

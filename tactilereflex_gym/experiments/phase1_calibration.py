@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from tactilereflex_gym.reflex import ReflexParams, TactileProxies
+from tactilereflex_gym.reflex import ReflexParams, TactileProxies, write_calibration
 from tactilereflex_gym.reflex.calibration import (
     ERR_COP_OVERLAP,
     CalibrationRecording,
@@ -630,7 +630,7 @@ def calibrate_and_write(
                              f"base value {result.params.theta_c:g} px kept")
     if cup is not None:
         result.params.notes["cup"] = cup
-    paths = result.write(out)
+    paths = write_calibration(result, out)
     table = comparison_tables(result, recording, cup, fallbacks)
     paths["comparison"] = out / "comparison.md"
     paths["comparison"].write_text(f"# Phase 1 calibration vs paper\n\n{table}")

@@ -140,7 +140,7 @@ def pour_metrics(
 
 def demo_policy(demo: Any, control_hz: float):
     """Replay of the env's demonstration: the dict of ``PourEnv.demo_trajectory()`` (sampled at the
-    control rate: ``q``, ``stroke``, ``effort``) or a :class:`policies.trajectory.JointTrajectory`.
+    control rate: ``q``, ``stroke``, ``effort``) or a :class:`tactilereflex_gym.policies.trajectory.JointTrajectory`.
     After the end the last sample is held. Returns ``(policy, n_steps)``."""
     if isinstance(demo, Mapping):
         q = np.asarray(demo["q"], np.float32)
@@ -154,7 +154,7 @@ def demo_policy(demo: Any, control_hz: float):
             return a.copy()
 
         return policy, len(actions)
-    from policies.trajectory import TrajectoryPolicy
+    from tactilereflex_gym.policies.trajectory import TrajectoryPolicy
 
     replay = TrajectoryPolicy(demo, control_hz=control_hz)
     return (lambda obs, info: replay.act(obs, info)), replay.n_steps

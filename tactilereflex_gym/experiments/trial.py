@@ -77,7 +77,7 @@ def sim_env_kwargs(params: ReflexParams, env_kwargs: Mapping[str, Any]) -> dict[
 
 def wrap_env(env, condition: str, params: ReflexParams, hold_s: float = 2.0):
     """``"frozen"`` -> FrozenEffortWrapper; ``"A"``-``"D"`` or ``"reflex"`` (= D) -> TactileReflexWrapper."""
-    from wrappers import FrozenEffortWrapper, TactileReflexWrapper
+    from tactilereflex_gym.wrappers import FrozenEffortWrapper, TactileReflexWrapper
 
     if condition == "frozen":
         return FrozenEffortWrapper(env, params=params, hold_s=hold_s)

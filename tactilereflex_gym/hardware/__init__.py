@@ -8,10 +8,11 @@ Modules (imported on demand so that the simulator never needs piper_sdk or pytho
 * :mod:`~tactilereflex_gym.hardware.watchdog` - fault detection and the safe hold;
 * :mod:`~tactilereflex_gym.hardware.frames`, :mod:`~tactilereflex_gym.hardware.cameras` - threaded
   tactile streams (OpenCV cameras, recorded playback, rendered frames);
-* :mod:`~tactilereflex_gym.hardware.sim_node` - the simulated Piper CAN node;
-* :mod:`~tactilereflex_gym.hardware.grasp_scene` - a toy object seen by synthetic tactile sensors;
-* :mod:`~tactilereflex_gym.hardware.dry_run`, :mod:`~tactilereflex_gym.hardware.real_calibration` -
-  ``tactilereflex real [--dry-run]`` and ``tactilereflex calibrate --real``.
+
+These are drivers: they import only the reflex core and the shared contract, never envs, experiments
+or applications. The simulated Piper node and the synthetic grasp scene are test fixtures
+(:mod:`tactilereflex_gym.testing`); ``tactilereflex real`` and ``tactilereflex calibrate --real`` are
+applications (:mod:`tactilereflex_gym.apps`).
 
 The env is :class:`tactilereflex_gym.envs.piper_env.PiperEnv` (``TactileReflex/PiperReal-v0``).
 """

@@ -10,6 +10,7 @@ from tactilereflex_gym.reflex.calibration import (
 from tactilereflex_gym.reflex.controller import CHANNEL_SETS, ReflexCommand, ReflexController, ReflexState
 from tactilereflex_gym.reflex.params import ReflexParams
 from tactilereflex_gym.reflex.proxies import ProxyReading, SensorReading, TactileProxies
+from tactilereflex_gym.reflex.report import write_calibration
 
 __all__ = [
     "CHANNEL_SETS",
@@ -25,4 +26,5 @@ __all__ = [
     "TactileProxies",
     "calibrate_thresholds",
     "estimate_noise_floor",
+    "write_calibration",
 ]

@@ -39,7 +39,7 @@ import numpy as np
 
 from tactilereflex_gym.reflex.frames import check_frame
 from tactilereflex_gym.reflex.params import RESOLUTION_NOTE, ReflexParams
-from tactilereflex_gym.reflex.proxies import ProxyReading, _Sensor
+from tactilereflex_gym.reflex.proxies import ProxyReading, SensorPipeline
 
 ERR_NO_NOISE_FRAMES = "estimate_noise_floor needs at least one no-contact frame, got none"
 ERR_NOISE_SHAPE = "noise frame {index} has shape {shape} but the reference has {ref}: record both at one resolution"
@@ -120,7 +120,7 @@ def estimate_noise_floor(
     frames = _as_frames(noise_frames)
     if not frames:
         raise ValueError(ERR_NO_NOISE_FRAMES)
-    sensor = _Sensor(params)
+    sensor = SensorPipeline(params)
     sensor.set_reference(ref)
     hist = np.zeros(256, np.int64)
     d_frames = []
@@ -309,12 +309,6 @@ class CalibrationResult:
     """Final theta_s on all labelled frames (TPR is 1 by construction of the rule)."""
     samples: dict[str, np.ndarray] = field(repr=False, default_factory=dict)
     noise: list[NoiseFloor] = field(repr=False, default_factory=list)
-
-    def write(self, out_dir: str | Path) -> dict[str, Path]:
-        """Write params.json, report.txt, report.md and calibration.png into ``out_dir``."""
-        from tactilereflex_gym.reflex import report
-
-        return report.write_all(self, Path(out_dir))
 
 
 # ---------------------------------------------------------------------- helpers

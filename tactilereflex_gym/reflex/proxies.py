@@ -110,8 +110,10 @@ class ProxyReading:
         return out
 
 
-class _Sensor:
-    """Per-sensor state: reference image, previous frame, EMA, its own flow backend."""
+class SensorPipeline:
+    """One sensor's stage of :class:`TactileProxies`: reference image, previous frame, EMAs, its own
+    flow backend. The calibration uses its :meth:`difference` so that tau thresholds exactly the dI
+    the proxies compute."""
 
     def __init__(self, params: ReflexParams) -> None:
         self.p = params
@@ -211,7 +213,7 @@ class TactileProxies:
 
     def __init__(self, params: ReflexParams | None = None) -> None:
         self.params = params if params is not None else ReflexParams()
-        self._sensors = (_Sensor(self.params), _Sensor(self.params))
+        self._sensors = (SensorPipeline(self.params), SensorPipeline(self.params))
         # one worker: the right sensor runs there while the calling thread does the left one
         self._pool = ThreadPoolExecutor(max_workers=1) if self.params.parallel_sensors else None
         self._warned_resolution = False

@@ -4,12 +4,10 @@ from __future__ import annotations
 
 import warnings
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import numpy as np
 
-if TYPE_CHECKING:
-    from tactilereflex_gym.reflex.calibration import CalibrationResult, SlipValidation
+from tactilereflex_gym.reflex.calibration import CalibrationResult, SlipValidation
 
 WARN_NO_MATPLOTLIB = "matplotlib is not installed: calibration.png was not written (pip install matplotlib)"
 
@@ -125,7 +123,9 @@ def plot(result: CalibrationResult, path: Path) -> Path | None:
     return path
 
 
-def write_all(result: CalibrationResult, out_dir: Path) -> dict[str, Path]:
+def write_calibration(result: CalibrationResult, out_dir: str | Path) -> dict[str, Path]:
+    """Write params.json, report.txt, report.md and calibration.png into ``out_dir``; their paths."""
+    out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = {"params": result.params.save(out_dir / "params.json")}
     paths["text"] = out_dir / "report.txt"

@@ -322,8 +322,8 @@ class ScenePrompter:
 def _dry_run_env(size: tuple[int, int], control_hz: float, watchdog=None):
     from tactilereflex_gym.envs.piper_env import DEFAULT_HOME, PiperEnv
     from tactilereflex_gym.hardware.frames import RenderedSource
-    from tactilereflex_gym.hardware.grasp_scene import SyntheticGraspScene
-    from tactilereflex_gym.hardware.sim_node import SimulatedPiperNode
+    from tactilereflex_gym.testing.grasp_scene import SyntheticGraspScene
+    from tactilereflex_gym.testing.sim_node import SimulatedPiperNode
 
     channel = f"tactilereflex-calib-{uuid.uuid4().hex[:8]}"
     node = SimulatedPiperNode(channel, initial_q=np.asarray(DEFAULT_HOME)).start()

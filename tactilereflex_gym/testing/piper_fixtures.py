@@ -52,8 +52,8 @@ def simulated_env(tactile_size: tuple[int, int] = (120, 160), seed: int = 0, fps
 
     from tactilereflex_gym.envs.piper_env import DEFAULT_HOME, PiperEnv
     from tactilereflex_gym.hardware.frames import RenderedSource
-    from tactilereflex_gym.hardware.grasp_scene import SyntheticGraspScene
-    from tactilereflex_gym.hardware.sim_node import SimulatedPiperNode
+    from tactilereflex_gym.testing.grasp_scene import SyntheticGraspScene
+    from tactilereflex_gym.testing.sim_node import SimulatedPiperNode
 
     ch = unique_channel("env")
     node = SimulatedPiperNode(ch, initial_q=np.asarray(DEFAULT_HOME)).start()

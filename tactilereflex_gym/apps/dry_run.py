@@ -2,7 +2,7 @@
 
 piper_sdk talks over python-can's virtual bus to :class:`SimulatedPiperNode`; two threaded frame
 sources render a :class:`SyntheticGraspScene`; :class:`PiperEnv` with its watchdog runs beneath the
-:class:`wrappers.TactileReflexWrapper`. A scripted policy opens, grasps at the nominal effort, lifts
+:class:`tactilereflex_gym.wrappers.TactileReflexWrapper`. A scripted policy opens, grasps at the nominal effort, lifts
 (the object's weight comes on the grip) and holds; the session ends by itself and reports.
 """
 
@@ -18,8 +18,8 @@ import numpy as np
 
 from tactilereflex_gym.envs.piper_env import DEFAULT_HOME, PiperEnv
 from tactilereflex_gym.hardware.frames import RenderedSource
-from tactilereflex_gym.hardware.grasp_scene import SyntheticGraspScene
-from tactilereflex_gym.hardware.sim_node import SimulatedPiperNode
+from tactilereflex_gym.testing.grasp_scene import SyntheticGraspScene
+from tactilereflex_gym.testing.sim_node import SimulatedPiperNode
 
 log = logging.getLogger(__name__)
 
@@ -127,7 +127,7 @@ def run_dry_run(
     env_kwargs: dict | None = None,
 ) -> DryRunReport:
     """Run one scripted grasp-and-hold session on the simulated Piper; returns what happened."""
-    from wrappers import TactileReflexWrapper
+    from tactilereflex_gym.wrappers import TactileReflexWrapper
 
     channel = f"tactilereflex-dry-{uuid.uuid4().hex[:8]}"
     node = SimulatedPiperNode(channel, initial_q=np.asarray(DEFAULT_HOME))

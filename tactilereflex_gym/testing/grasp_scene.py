@@ -1,6 +1,6 @@
 """A toy object between the simulated Piper's fingers, seen by two synthetic tactile sensors.
 
-Couples :class:`~tactilereflex_gym.hardware.sim_node.SimulatedPiperNode` (which stalls the gripper
+Couples :class:`~tactilereflex_gym.testing.sim_node.SimulatedPiperNode` (which stalls the gripper
 on the object) to frames rendered with :mod:`tactilereflex_gym.reflex.synthetic`: the contact patch
 grows with the gripper effort the node reports, and after :meth:`SyntheticGraspScene.liftoff` the
 object's weight makes it slide whenever the grip's friction capacity is too small; the slide moves
@@ -15,8 +15,8 @@ import time
 
 import numpy as np
 
-from tactilereflex_gym.hardware.sim_node import SimulatedPiperNode
 from tactilereflex_gym.reflex.synthetic import ContactPatch, SyntheticSensor
+from tactilereflex_gym.testing.sim_node import SimulatedPiperNode
 
 
 class SyntheticGraspScene:
