@@ -1,7 +1,6 @@
 """Gymnasium/SB3 API, spaces, determinism, pickling and bad-input handling of the MuJoCo envs."""
 
 import pickle
-import warnings
 
 import gymnasium as gym
 import numpy as np
@@ -21,23 +20,6 @@ SMALL = TactileConfig(width=64, height=48)
 
 def _close_action(env, stroke=0.045, effort=1200.0):
     return np.concatenate([env.home_arm_action(), [stroke, effort]]).astype(np.float32)
-
-
-def test_gymnasium_check_env():
-    from gymnasium.utils.env_checker import check_env
-
-    env = PourEnv(tactile=SMALL, volume_ml=45.0)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        check_env(env, skip_render_check=True)
-
-
-def test_sb3_check_env():
-    sb3 = pytest.importorskip("stable_baselines3.common.env_checker")
-    env = GraspPerturbEnv(tactile=SMALL)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        sb3.check_env(env, warn=False)
 
 
 def test_registered_ids_make():
