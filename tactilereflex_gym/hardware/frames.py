@@ -72,6 +72,7 @@ class FrameSource:
         self._thread: threading.Thread | None = None
         self._seq = 0
         self._fault: dict = {}
+        self._fault_rng = np.random.default_rng(0)
         self.n_frames = 0
         self.max_gap = 0.0
         """Longest time between two frames so far (s), for diagnostics."""
@@ -129,7 +130,9 @@ class FrameSource:
 
     # ---------------------------------------------------------------- fault injection (tests, dry runs)
     def inject_fault(self, stop: bool = False, freeze: bool = False, garbage: str | None = None) -> None:
-        """Simulate a stopped, frozen, or garbage stream (``garbage`` in "black", "saturated", "size")."""
+        """Simulate a stopped, frozen, or garbage stream (``garbage`` in "black", "saturated", "size",
+        "noise": random bytes, "torn": the last tenth of the rows random bytes, as after a USB
+        transfer error)."""
         self._fault = {"stop": stop, "freeze": freeze, "garbage": garbage}
 
     def clear_fault(self) -> None:
@@ -180,6 +183,12 @@ class FrameSource:
                 img = np.full_like(img, 255)
             elif garbage == "size":
                 img = img[: img.shape[0] // 2]
+            elif garbage == "noise":
+                img = self._fault_rng.integers(0, 256, img.shape, dtype=np.uint8)
+            elif garbage == "torn":
+                img = img.copy()
+                tail = img[9 * img.shape[0] // 10:]
+                tail[...] = self._fault_rng.integers(0, 256, tail.shape, dtype=np.uint8)
             img = to_gray(img)
             now = time.monotonic()
             with self._lock:

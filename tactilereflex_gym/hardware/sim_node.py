@@ -66,6 +66,10 @@ class Faults:
     driver_status_bits: int = 0
     arm_status: int = 0
     malformed_ids: frozenset[int] = frozenset()
+    gripper_stroke: float | None = None
+    """Report this opening (m) in the gripper frames instead of the real one (a bad reading)."""
+    arm_error_code: int = 0
+    """0x2A1 bytes 6-7 (angle-limit bits 8-13, joint communication-fault bits 0-5)."""
 
 
 class SimulatedPiperNode:
@@ -266,13 +270,15 @@ class SimulatedPiperNode:
             (P.ID_JOINT_FEEDBACK[0], P.pack_pair(q_counts[0], q_counts[1])),
             (P.ID_JOINT_FEEDBACK[1], P.pack_pair(q_counts[2], q_counts[3])),
             (P.ID_JOINT_FEEDBACK[2], P.pack_pair(q_counts[4], q_counts[5])),
-            (P.ID_GRIPPER_FEEDBACK, P.pack_gripper_feedback(stroke_to_sdk(s.stroke), s.effort, status)),
+            (P.ID_GRIPPER_FEEDBACK, P.pack_gripper_feedback(
+                stroke_to_sdk(s.stroke if f.gripper_stroke is None else f.gripper_stroke), s.effort, status)),
         ]
         self._cycle += 1
         if self._cycle % self.slow_divider == 1 or self.slow_divider == 1:
             moving = bool(np.any(np.abs(s.q_target - s.q) > 1e-4))
             arm_status = f.arm_status or (0x01 if s.estop else 0x00)
-            frames.append((P.ID_ARM_STATUS, P.pack_status(s.ctrl_mode, arm_status, s.move_mode, int(moving), 0)))
+            frames.append((P.ID_ARM_STATUS, P.pack_status(s.ctrl_mode, arm_status, s.move_mode, int(moving),
+                                                        f.arm_error_code)))
             drv = (1 << P.BIT_ENABLED if s.arm_enabled else 0) | f.driver_status_bits
             frames += [(arb, P.pack_driver_low(drv)) for arb in P.ID_DRIVER_LOW]
         if f.frozen:
