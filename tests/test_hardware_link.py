@@ -132,3 +132,36 @@ def test_safe_hold_without_any_gripper_knowledge_commands_nothing(node_link):
     assert np.isnan(stroke)
     time.sleep(0.1)
     assert node.snapshot().n_gripper_cmds == n  # nothing sent: no invented opening to squeeze to
+
+
+def test_gripper_frames_outside_the_stroke_are_kept_from_sdk_and_hold(node_link):
+    node, link = node_link
+    link.connect()
+    link.enable()
+    link.send_gripper(0.0, 2000)
+    squeezed = 0.04 - 2000 * node.gripper_compliance
+    assert wait_until(lambda: abs(link.feedback().stroke - squeezed) < 1e-4, 2.0)
+    assert link.health().gripper_implausible_age == float("inf")
+    node.inject(gripper_stroke=0.1)
+    assert wait_until(lambda: link.health().gripper_implausible_age < 0.05, 1.0)
+    h = link.health()
+    assert h.gripper_implausible_mm == pytest.approx(100.0)
+    assert link.feedback().stroke == pytest.approx(squeezed, abs=1e-4)  # the SDK never parsed 100 mm
+    stroke, effort = link.safe_hold("test")
+    assert stroke == pytest.approx(squeezed, abs=1e-4) and effort == 2000
+
+
+def test_safe_hold_never_commands_outside_the_stroke(node_link):
+    # a reading inside the plausibility margin (a zero offset) is a position, but the hold sends it
+    # clipped to the physical 0-70 mm stroke
+    node, link = node_link
+    link.connect()
+    link.enable()
+    for reading, expected in ((0.072, 0.07), (-0.002, 0.0)):
+        link.clear_latch()
+        node.inject(gripper_stroke=reading)
+        assert wait_until(lambda r=reading: link._last_good_stroke() == pytest.approx(r), 1.0)
+        assert link.health().gripper_implausible_age == float("inf")  # within the margin: a position
+        stroke, _ = link.safe_hold("test")
+        assert stroke == expected
+        assert wait_until(lambda e=expected: node.snapshot().last_gripper_cmd_raw[0] == round(e * 1e6), 1.0)

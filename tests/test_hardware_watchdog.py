@@ -227,3 +227,48 @@ def test_reset_recovers_once_the_fault_is_gone(no_leaks):
         obs, info = env.reset()
         assert info["fault"] is None and env.link.latched is None
         assert obs["gripper"][0] == pytest.approx(0.07, abs=1e-3)
+
+
+def _track(node, window_s: float) -> dict:
+    """Largest/smallest commanded opening, largest commanded effort and the finger travel seen by the
+    node over ``window_s`` (sampled every 2 ms)."""
+    stroke_t, effort, fingers = [], [], []
+    deadline = time.monotonic() + window_s
+    while time.monotonic() < deadline:
+        s = node.snapshot()
+        stroke_t.append(s.stroke_target)
+        effort.append(s.effort_cmd)
+        fingers.append(s.stroke)
+        time.sleep(0.002)
+    return dict(widest_cmd=max(stroke_t), narrowest_cmd=min(stroke_t), max_effort=max(effort),
+                fingers=(min(fingers), max(fingers)))
+
+
+@pytest.mark.parametrize("reading", [0.100, -0.020], ids=["100mm", "minus20mm"])
+def test_gripper_reading_outside_the_stroke_is_a_fault_and_the_hold_keeps_the_object(no_leaks, reading):
+    """Issue 16: the gripper reports an opening the fingers cannot be at, then the feedback goes
+    silent and the env is closed: the hold and close() keep the last plausible opening and effort."""
+    from tactilereflex_gym.hardware.watchdog import FAULT_GRIPPER_IMPLAUSIBLE
+
+    with simulated_env(watchdog=CAN_UNDER_TEST) as (env, node, scene):
+        _grasp(env, node)
+        before = node.snapshot()
+        held = env.link.feedback().stroke
+        env.supervisor.max_poll_gap = 0.0
+        t_inj = time.monotonic()
+        node.inject(gripper_stroke=reading)
+        assert wait_until(lambda: env.supervisor.fault is not None, 1.0), "no fault for an opening outside the stroke"
+        f = env.supervisor.fault
+        assert f.code == FAULT_GRIPPER_IMPLAUSIBLE, f.reason
+        assert f"{reading * 1000:.1f} mm" in f.detail
+        _assert_in_time(env, f, t_inj, DETECT_S, "gripper reading outside the stroke")
+        after_fault = _track(node, 0.3)
+        node.inject(silent=True)
+        after_silence = _track(node, 0.2)
+        env.close()
+        after_close = _track(node, 0.1)
+        for what, t in (("fault", after_fault), ("silence", after_silence), ("close", after_close)):
+            assert t["widest_cmd"] <= held + 1e-4, f"after the {what} the hold opened to {t['widest_cmd']} m"
+            assert t["narrowest_cmd"] >= min(held, before.stroke) - 1e-4, f"after the {what} the hold closed further"
+            assert t["max_effort"] <= before.effort_cmd, f"after the {what} the effort went up"
+            assert t["fingers"][1] <= before.stroke + 1e-3, f"after the {what} the fingers opened"

@@ -40,7 +40,13 @@ from tactilereflex_gym.contract import (
 from tactilereflex_gym.hardware.cameras import CameraSettings, TactilePair, make_frame_source
 from tactilereflex_gym.hardware.piper_link import PiperLink
 from tactilereflex_gym.hardware.units import clip_gripper, clip_joints
-from tactilereflex_gym.hardware.watchdog import Fault, SafetyFault, SafetySupervisor, WatchdogConfig
+from tactilereflex_gym.hardware.watchdog import (
+    FAULT_INVALID_ACTION,
+    Fault,
+    SafetyFault,
+    SafetySupervisor,
+    WatchdogConfig,
+)
 
 log = logging.getLogger(__name__)
 
@@ -305,7 +311,7 @@ class PiperEnv(gymnasium.Env):
 
     def _command(self, a: np.ndarray) -> None:
         if not np.all(np.isfinite(a)):
-            self.supervisor.trip(Fault("invalid_action", f"action {a.tolist()} is not finite; "
+            self.supervisor.trip(Fault(FAULT_INVALID_ACTION, f"action {a.tolist()} is not finite; "
                                        "holding (fix the policy output)", time.monotonic()))
             return
         current = self.link.q_cmd if self.link.q_cmd is not None else self.link.feedback().q

@@ -9,7 +9,10 @@ the same methods. Facts that shape it (see DESIGN.md, "Piper over CAN"):
 * ``isOk()`` is useless on virtual buses, so liveness is the age of the last well-formed joint and
   gripper feedback frame, stamped with ``time.monotonic()`` by a tap on the SDK's receive callback;
 * the SDK raises on float or out-of-range effort and silently drops out-of-range feedback, so all
-  values go through :mod:`tactilereflex_gym.hardware.units`.
+  values go through :mod:`tactilereflex_gym.hardware.units`;
+* a gripper frame whose opening lies outside the physical stroke (``protocol.stroke_plausible``) is
+  dropped like a malformed one and reported in :class:`LinkHealth`: the safe hold must never send
+  an opening the fingers cannot be at (100 mm would open a holding gripper, -20 mm close it fully).
 """
 
 from __future__ import annotations
@@ -75,6 +78,10 @@ class LinkHealth:
     arm_status: int
     gripper_enabled: bool
     malformed_frames: int
+    gripper_implausible_age: float = math.inf
+    """Seconds since the last gripper frame whose opening was outside the stroke (inf: never)."""
+    gripper_implausible_mm: float = math.nan
+    """That frame's opening (mm)."""
 
 
 @dataclass
@@ -110,6 +117,8 @@ class PiperLink:
         self._last_data: dict[int, bytes] = {}
         self._last_change = time.monotonic()
         self._malformed = 0
+        self._implausible_t = -math.inf
+        self._implausible_counts = 0
         self._latched: str | None = None
         self.q_cmd: np.ndarray | None = None
         self.stroke_cmd: float | None = None
@@ -169,7 +178,7 @@ class PiperLink:
         # connect() saw a gripper frame, but the SDK may not have parsed it yet (its default is 0 =
         # closed): the opening comes from the link's own copy of that frame
         opening = self._last_good_stroke()
-        opening = self.feedback().stroke if opening is None else opening
+        opening = _in_stroke(self.feedback().stroke if opening is None else opening)
         log.info("enabling Piper on %s", self.channel)
         deadline = time.monotonic() + timeout
         while True:
@@ -245,9 +254,10 @@ class PiperLink:
         """Latch: refuse further motion, hold the gripper where it is without raising effort.
 
         Joint targets are not re-sent (the arm stays at its last target). The gripper is told to
-        hold the last measured opening at the last commanded effort: never more squeeze, and not less
-        either (a held object must not drop because a camera failed). Returns the (stroke, effort)
-        sent. Safe to call repeatedly and from any thread.
+        hold the last plausible measured opening (clipped to the 0-70 mm stroke) at the last
+        commanded effort: never more squeeze, never wider, and not less either (a held object must
+        not drop because a camera failed). Returns the (stroke, effort) sent. Safe to call
+        repeatedly and from any thread.
         """
         with self._cmd_lock:
             first = self._latched is None
@@ -258,6 +268,8 @@ class PiperLink:
             stroke = self._last_good_stroke()
             if stroke is None and self.stroke_cmd is not None and math.isfinite(self.stroke_cmd):
                 stroke = self.stroke_cmd
+            if stroke is not None:
+                stroke = _in_stroke(stroke)
             effort = max(self.effort_cmd, 0.0) if math.isfinite(self.effort_cmd) else 0.0
             if stroke is None:
                 if first:
@@ -310,6 +322,8 @@ class PiperLink:
             tracking_error_q=err_q, tracking_error_stroke=err_s, gripper_stalled=stalled,
             gripper_status=fb.gripper_status, driver_status=driver, arm_status=self._raw_byte(P.ID_ARM_STATUS, 1),
             gripper_enabled=bool(fb.gripper_status & (1 << P.BIT_ENABLED)), malformed_frames=self._malformed,
+            gripper_implausible_age=now - self._implausible_t,
+            gripper_implausible_mm=self._implausible_counts / 1000.0,
         )
 
     # ------------------------------------------------------------------ internals
@@ -341,6 +355,13 @@ class PiperLink:
                 self._malformed += 1
                 return  # neither the SDK nor the liveness clock sees a malformed frame
             now = time.monotonic()
+            if arb == P.ID_GRIPPER_FEEDBACK:
+                counts = P.unpack_gripper_feedback(data)[0]
+                if not P.stroke_plausible(counts):
+                    # not where the fingers can be: kept from the SDK, the liveness clock and the
+                    # safe hold's last measured opening, and reported to the watchdog
+                    self._implausible_t, self._implausible_counts = now, counts
+                    return
             if arb in P.LIVENESS_IDS and self._last_data.get(arb) != data:
                 self._last_change = now
             self._last_seen[arb] = now
@@ -352,10 +373,15 @@ class PiperLink:
 def _plausible(arb: int, data: bytes) -> bool:
     # the SDK's own abnormal-data filter limits (it drops such frames silently)
     if arb in P.ID_JOINT_FEEDBACK:
-        return all(abs(v) <= 3_000_000 for v in P.unpack_pair(data))
+        return all(abs(v) <= P.SDK_JOINT_LIMIT for v in P.unpack_pair(data))
     if arb == P.ID_GRIPPER_FEEDBACK:
-        return abs(P.unpack_gripper_feedback(data)[0]) <= 150_000
+        return abs(P.unpack_gripper_feedback(data)[0]) <= P.SDK_STROKE_LIMIT
     return True
+
+
+def _in_stroke(stroke: float) -> float:
+    """An opening (m) clipped to the gripper's physical stroke."""
+    return min(max(float(stroke), 0.0), stroke_from_sdk(P.GRIPPER_STROKE_MAX))
 
 
 def _drop_singleton(sdk, channel: str) -> None:

@@ -26,6 +26,16 @@ FEEDBACK_IDS = (ID_ARM_STATUS, *ID_JOINT_FEEDBACK, ID_GRIPPER_FEEDBACK, *ID_DRIV
 LIVENESS_IDS = (*ID_JOINT_FEEDBACK, ID_GRIPPER_FEEDBACK)
 """Feedback ids whose age decides whether the link is alive (joint and gripper state)."""
 
+GRIPPER_STROKE_MAX = 70_000
+"""The Piper gripper's physical stroke is 0-70 mm (0.001 mm counts)."""
+GRIPPER_STROKE_MARGIN = 5_000
+"""Readings up to 5 mm outside the stroke are still taken as positions (a zero offset, overtravel at
+the end stops); farther out a reading cannot be where the fingers are and the frame is rejected."""
+SDK_STROKE_LIMIT = 150_000
+"""piper_sdk silently drops gripper frames beyond +-150 mm (its abnormal-data filter)."""
+SDK_JOINT_LIMIT = 3_000_000
+"""piper_sdk silently drops joint frames beyond +-3000 deg."""
+
 GRIPPER_CODE_DISABLE = 0x00
 GRIPPER_CODE_ENABLE = 0x01
 GRIPPER_CODE_DISABLE_CLEAR = 0x02
@@ -86,6 +96,11 @@ def pack_gripper_feedback(stroke: int, effort: int, status: int) -> bytes:
 
 def unpack_gripper_feedback(data: bytes) -> tuple[int, int, int]:
     return _GRIPPER_FB.unpack(bytes(data[:8]))
+
+
+def stroke_plausible(counts: int) -> bool:
+    """Whether a gripper reading (0.001 mm) can be where the fingers are: the stroke +- the margin."""
+    return -GRIPPER_STROKE_MARGIN <= counts <= GRIPPER_STROKE_MAX + GRIPPER_STROKE_MARGIN
 
 
 def pack_status(ctrl_mode: int, arm_status: int, mode_feed: int, motion_status: int, err: int) -> bytes:

@@ -22,6 +22,20 @@ log = logging.getLogger(__name__)
 
 ERR_SAFETY_FAULT = "safety fault on the real robot: {reason}. The gripper holds its position; see info['fault']."
 
+# Fault codes (Fault.code, info["fault"]["code"])
+FAULT_CAN_STALE = "can_stale"
+FAULT_CAN_FROZEN = "can_frozen"
+FAULT_GRIPPER_IMPLAUSIBLE = "gripper_implausible"
+FAULT_GRIPPER_ERROR = "gripper_error"
+FAULT_DRIVER_ERROR = "driver_error"
+FAULT_ARM_STATUS = "arm_status"
+FAULT_GRIPPER_DISABLED = "gripper_disabled"
+FAULT_CAMERA_STOPPED = "camera_stopped"
+FAULT_CAMERA_FROZEN = "camera_frozen"
+FAULT_CAMERA_GARBAGE = "camera_garbage"
+FAULT_LINK_ERROR = "link_error"
+FAULT_INVALID_ACTION = "invalid_action"
+
 
 @dataclass(frozen=True)
 class WatchdogConfig:
@@ -50,8 +64,7 @@ class WatchdogConfig:
 @dataclass(frozen=True)
 class Fault:
     code: str
-    """Machine-readable kind: can_stale, can_frozen, gripper_error, driver_error, arm_status,
-    gripper_disabled, camera_stopped, camera_frozen, camera_garbage, link_error, invalid_action."""
+    """Machine-readable kind, one of the ``FAULT_*`` constants of this module."""
     detail: str
     t: float
     """Monotonic time of detection."""
@@ -102,22 +115,28 @@ class Watchdog:
 
     def check_link(self, h, now: float) -> Fault | None:
         c = self.config
+        # one reading outside the stroke is a fault (an encoder or bus that reports where the fingers
+        # cannot be); it stays reported for stale_s so that no poll misses it
+        if not (h.gripper_implausible_age > c.stale_s):
+            return Fault(FAULT_GRIPPER_IMPLAUSIBLE, f"gripper reports an opening of {h.gripper_implausible_mm:.1f} mm, "
+                         f"outside its {P.GRIPPER_STROKE_MAX / 1000:.0f} mm stroke (+-{P.GRIPPER_STROKE_MARGIN / 1000:.0f}"
+                         " mm); check the gripper's encoder and its CAN wiring", now)
         if _over(h.feedback_age, c.stale_s):
             missing = ", ".join(hex(i) for i in h.missing_ids) or "none"
-            return Fault("can_stale", f"joint/gripper feedback {h.feedback_age:.3f} s old (limit {c.stale_s:.3f} s, "
+            return Fault(FAULT_CAN_STALE, f"joint/gripper feedback {h.feedback_age:.3f} s old (limit {c.stale_s:.3f} s, "
                          f"never seen: {missing}); check the CAN cable and the arm's power", now)
         bits = P.fault_names(h.gripper_status, P.GRIPPER_FAULT_BITS)
         if bits:
-            return Fault("gripper_error", f"gripper reports {', '.join(bits)} (status 0x{h.gripper_status:02x})", now)
+            return Fault(FAULT_GRIPPER_ERROR, f"gripper reports {', '.join(bits)} (status 0x{h.gripper_status:02x})", now)
         for i, status in enumerate(h.driver_status, start=1):
             bits = P.fault_names(status, P.DRIVER_FAULT_BITS)
             if bits:
-                return Fault("driver_error", f"joint {i} driver reports {', '.join(bits)} (0x{status:02x})", now)
+                return Fault(FAULT_DRIVER_ERROR, f"joint {i} driver reports {', '.join(bits)} (0x{status:02x})", now)
         if h.arm_status != 0:
-            return Fault("arm_status", f"arm status code 0x{h.arm_status:02x} (1 = e-stop, 5 = joint "
+            return Fault(FAULT_ARM_STATUS, f"arm status code 0x{h.arm_status:02x} (1 = e-stop, 5 = joint "
                          "communication error, 7 = collision; see piper_sdk GetArmStatus)", now)
         if c.check_enabled and not h.gripper_enabled:
-            return Fault("gripper_disabled", "gripper driver reports disabled while commanded", now)
+            return Fault(FAULT_GRIPPER_DISABLED, "gripper driver reports disabled while commanded", now)
         pending = _over(h.tracking_error_q, c.frozen_q_tol) or (
             _over(h.tracking_error_stroke, c.frozen_stroke_tol) and not h.gripper_stalled
         )
@@ -128,7 +147,7 @@ class Watchdog:
         # frozen = a move has been pending AND the feedback has not changed, both for frozen_feedback_s
         pending_s = 0.0 if self._pending_since is None else now - self._pending_since
         if pending and _over(pending_s, c.frozen_feedback_s) and _over(h.values_unchanged_s, c.frozen_feedback_s):
-            return Fault("can_frozen", f"feedback unchanged for {h.values_unchanged_s:.3f} s while a move is "
+            return Fault(FAULT_CAN_FROZEN, f"feedback unchanged for {h.values_unchanged_s:.3f} s while a move is "
                          f"pending (joint error {h.tracking_error_q:.3f} rad, stroke error "
                          f"{h.tracking_error_stroke * 1000:.1f} mm)", now)
         return None
@@ -137,12 +156,12 @@ class Watchdog:
         c = self.config
         for f in frames:
             if f.garbage is not None:
-                return Fault("camera_garbage", f"{f.name} tactile camera: {f.garbage}", now)
+                return Fault(FAULT_CAMERA_GARBAGE, f"{f.name} tactile camera: {f.garbage}", now)
             if _over(f.age, c.camera_stale_s):
-                return Fault("camera_stopped", f"{f.name} tactile camera: no frame for {f.age:.3f} s "
+                return Fault(FAULT_CAMERA_STOPPED, f"{f.name} tactile camera: no frame for {f.age:.3f} s "
                              f"(limit {c.camera_stale_s:.3f} s); check its USB cable", now)
             if _over(f.unchanged_s, c.camera_frozen_s):
-                return Fault("camera_frozen", f"{f.name} tactile camera: identical frames for "
+                return Fault(FAULT_CAMERA_FROZEN, f"{f.name} tactile camera: identical frames for "
                              f"{f.unchanged_s:.3f} s (limit {c.camera_frozen_s:.3f} s)", now)
         return None
 
@@ -201,7 +220,7 @@ class SafetySupervisor:
                 if fault is None:
                     fault = self.watchdog.check_frames(self.frame_health(), now)
             except Exception as exc:  # noqa: BLE001 - anything unexpected is a fault, never a pass
-                fault = Fault("link_error", f"{type(exc).__name__}: {exc}", now)
+                fault = Fault(FAULT_LINK_ERROR, f"{type(exc).__name__}: {exc}", now)
         if fault is not None:
             self.trip(fault)
         return self._fault
