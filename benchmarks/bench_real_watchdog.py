@@ -1,5 +1,6 @@
-"""Real-robot stack on the simulated Piper: watchdog detection latency per fault (target <= 150 ms;
-frozen CAN values <= frozen_feedback_s + 50 ms), CAN feedback rate, control-loop timing.
+"""Real-robot stack on the simulated Piper: watchdog detection latency per fault (target <= 150 ms,
+frozen CAN values while a move is pending too), CAN feedback rate, control-loop timing. The full
+fault campaign (every fault, what is commanded after it) is benchmarks/bench_real_faults.py.
 
     .venv/bin/python benchmarks/bench_real_watchdog.py [--repeats 5]
 """
@@ -80,7 +81,7 @@ def main() -> None:
     print(f"  worst {worst:.1f} ms (target 150 ms)")
     lat = [frozen_can() for _ in range(args.repeats)]
     print(f"  {'can values frozen':26s} median {np.median(lat):6.1f}  max {max(lat):6.1f}  "
-          f"(target frozen_feedback_s + 50 ms = 300 ms)")
+          "(target 150 ms)")
     with simulated_env() as (env, node, scene):
         env.reset()
         act = np.concatenate([env.home_qpos, [0.07, 0.0]]).astype(np.float32)

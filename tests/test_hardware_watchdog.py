@@ -1,5 +1,5 @@
-"""Every fault is detected within 150 ms (frozen CAN values: within frozen_feedback_s + 50 ms) and
-leads to the documented safe state: no more motion, gripper held where it is, effort not raised."""
+"""Every fault is detected within 150 ms (frozen CAN values too, while a move is pending) and leads
+to the documented safe state: no more motion, gripper held where it is, effort not raised."""
 
 import os
 import time
@@ -161,7 +161,6 @@ def test_frozen_can_values_detected(no_leaks):
             env.reset()
         except RuntimeError as exc:
             _overloaded(str(exc))
-        limit = env.watchdog_config.frozen_feedback_s
         env.supervisor.max_poll_gap = 0.0
         node.inject(frozen=True)
         t_inj = time.monotonic()
@@ -172,7 +171,49 @@ def test_frozen_can_values_detected(no_leaks):
             env.step(act)
         f = env.supervisor.fault
         assert f is not None and f.code == "can_frozen", f
-        _assert_in_time(env, f, t_inj, limit + 0.05, "frozen CAN values")
+        _assert_in_time(env, f, t_inj, DETECT_S, "frozen CAN values")
+
+
+def test_frozen_feedback_default_limit_meets_the_detection_target():
+    w = Watchdog()
+    pending = dict(tracking_error_q=0.05, values_unchanged_s=10.0)
+    assert w.check_link(_healthy(**pending), 0.0) is None
+    assert w.check_link(_healthy(**pending), 0.11).code == "can_frozen"
+    w.reset()
+    opening = dict(tracking_error_stroke=0.01, gripper_stalled=False, values_unchanged_s=10.0)
+    assert w.check_link(_healthy(**opening), 0.0) is None
+    assert w.check_link(_healthy(**opening), 0.11).code == "can_frozen"
+
+
+def test_frozen_feedback_detected_while_only_the_gripper_moves(no_leaks):
+    with simulated_env(watchdog=WatchdogConfig(camera_stale_s=1.0, camera_frozen_s=1.0, stale_s=1.0)) as (
+            env, node, scene):
+        try:
+            env.reset()
+        except RuntimeError as exc:
+            _overloaded(str(exc))
+        env.supervisor.max_poll_gap = 0.0
+        act = np.concatenate([env.home_qpos, [0.0, 1500.0]]).astype(np.float32)  # close, arm still
+        node.inject(frozen=True)
+        t_inj = time.monotonic()
+        while env.supervisor.fault is None and time.monotonic() - t_inj < 1.0:
+            env.step(act)
+        f = env.supervisor.fault
+        assert f is not None and f.code == "can_frozen", f
+        _assert_in_time(env, f, t_inj, DETECT_S, "frozen CAN values, gripper closing")
+
+
+def test_frozen_feedback_of_a_still_arm_is_not_detectable(no_leaks):
+    """Documented limitation: with nothing commanded to move, frozen values look like a healthy
+    still arm (this test fails if the watchdog starts guessing)."""
+    with simulated_env(watchdog=WatchdogConfig(camera_stale_s=1.0, camera_frozen_s=1.0, stale_s=1.0)) as (
+            env, node, scene):
+        act = _grasp(env, node)
+        node.inject(frozen=True)
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < 0.5:
+            env.step(act)
+        assert env.supervisor.fault is None
 
 
 CAMERA_FAULTS = [

@@ -43,10 +43,15 @@ class WatchdogConfig:
 
     stale_s: float = 0.100
     """Joint/gripper feedback older than this is a dead link."""
-    frozen_feedback_s: float = 0.25
-    """Feedback whose content has not changed for this long while a move is pending is frozen."""
+    frozen_feedback_s: float = 0.100
+    """Feedback whose content has not changed for this long while a move is pending is frozen. A
+    moving arm or gripper changes its 200 Hz feedback every frame; raise this if your arm takes
+    longer than this to start moving after a command. A still arm with frozen values cannot be told
+    apart from a healthy still arm: nothing is pending then, and nothing is detected."""
     frozen_q_tol: float = 0.02
+    """A move is pending while a commanded joint is farther than this (rad) from its measured angle."""
     frozen_stroke_tol: float = 0.002
+    """... or the gripper farther than this (m) from its commanded opening without stalling on an object."""
     camera_stale_s: float = 0.120
     """No new tactile frame for this long: the camera stopped (4 frame periods at 30 fps)."""
     camera_frozen_s: float = 0.090
