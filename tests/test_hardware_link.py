@@ -165,3 +165,33 @@ def test_safe_hold_never_commands_outside_the_stroke(node_link):
         stroke, _ = link.safe_hold("test")
         assert stroke == expected
         assert wait_until(lambda e=expected: node.snapshot().last_gripper_cmd_raw[0] == round(e * 1e6), 1.0)
+
+
+@pytest.mark.parametrize("joint", range(1, 7))
+def test_arm_status_error_code_decoded_as_piper_sdk_decodes_it(joint):
+    import can
+    from piper_sdk.piper_msgs.msg_v2.arm_messages import PiperMessage
+    from piper_sdk.protocol.protocol_v2.piper_protocol_v2 import C_PiperParserV2
+
+    err = (1 << (P.ERR_CODE_COMM_SHIFT + joint - 1)) | (1 << (P.ERR_CODE_LIMIT_SHIFT + 6 - joint))
+    data = P.pack_status(0x01, 0x00, 0x01, 0, err)
+    msg = PiperMessage()
+    C_PiperParserV2().DecodeMessage(can.Message(arbitration_id=P.ID_ARM_STATUS, data=data), msg)
+    sdk = msg.arm_status_msgs.err_status
+    sdk_comm = tuple(j for j in range(1, 7) if getattr(sdk, f"communication_status_joint_{j}"))
+    sdk_limit = tuple(j for j in range(1, 7) if getattr(sdk, f"joint_{j}_angle_limit"))
+    assert P.arm_error_joints(P.unpack_status(data)[6]) == (sdk_limit, sdk_comm) == ((7 - joint,), (joint,))
+    # the angle-limit bits are byte 6, the communication bits byte 7 of the frame
+    assert data[6] == 1 << (6 - joint) and data[7] == 1 << (joint - 1)
+
+
+def test_driver_stall_bit_is_piper_sdks_stall_status():
+    import can
+    from piper_sdk.piper_msgs.msg_v2.arm_messages import PiperMessage
+    from piper_sdk.protocol.protocol_v2.piper_protocol_v2 import C_PiperParserV2
+
+    msg = PiperMessage()
+    data = P.pack_driver_low((1 << P.BIT_ENABLED) | (1 << P.BIT_DRIVER_STALL))
+    C_PiperParserV2().DecodeMessage(can.Message(arbitration_id=P.ID_DRIVER_LOW[0], data=data), msg)
+    status = msg.arm_low_spd_feedback_1.foc_status
+    assert status.stall_status and status.driver_enable_status and not status.driver_error_status

@@ -37,6 +37,16 @@ def test_watchdog_logic_fails_closed_on_nan():
     f = w.check_link(_healthy(driver_status=(64, 64, 64 | 4, 64, 64, 64)), 0.0)
     assert f.code == "driver_error" and "joint 3" in f.detail and "overcurrent" in f.detail
     assert w.check_link(_healthy(arm_status=1), 0.0).code == "arm_status"
+    f = w.check_link(_healthy(driver_status=(64, 64 | 128, 64, 64, 64, 64)), 0.0)
+    assert f.code == "driver_stall" and "joint 2" in f.detail
+    f = w.check_link(_healthy(arm_error_code=(1 << 2) | (1 << 5)), 0.0)
+    assert f.code == "joint_comm_error" and "joint(s) 3, 6" in f.detail and "0x0024" in f.detail
+    f = w.check_link(_healthy(arm_error_code=1 << 12), 0.0)
+    assert f.code == "joint_angle_limit" and "joint(s) 5" in f.detail
+    f = w.check_link(_healthy(gripper_implausible_age=0.0, gripper_implausible_mm=100.0), 0.0)
+    assert f.code == "gripper_implausible" and "100.0 mm" in f.detail
+    nan_age = w.check_link(_healthy(gripper_implausible_age=float("nan")), 0.0)
+    assert nan_age.code == "gripper_implausible"
     assert w.check_link(_healthy(gripper_enabled=False), 0.0).code == "gripper_disabled"
     nan_frame = FrameHealth("left", float("nan"), 0.0, None)
     assert w.check_frames([nan_frame], 0.0).code == "camera_stopped"
@@ -110,6 +120,10 @@ LINK_FAULTS = [
     ("gripper_error_bit", dict(gripper_status_bits=1 << P.BIT_DRIVER_ERROR), "gripper_error"),
     ("gripper_overtemperature", dict(gripper_status_bits=1 << P.BIT_MOTOR_OVERTEMP), "gripper_error"),
     ("driver_error_bit", dict(driver_status_bits=1 << P.BIT_DRIVER_ERROR), "driver_error"),
+    ("driver_stall_bit", dict(driver_status_bits=1 << P.BIT_DRIVER_STALL), "driver_stall"),
+    ("joint3_comm_fault_0x2a1", dict(arm_error_code=1 << (P.ERR_CODE_COMM_SHIFT + 2)), "joint_comm_error"),
+    ("joint2_angle_limit_0x2a1", dict(arm_error_code=1 << (P.ERR_CODE_LIMIT_SHIFT + 1)), "joint_angle_limit"),
+    ("estop_arm_status", dict(arm_status=1), "arm_status"),
 ]
 
 

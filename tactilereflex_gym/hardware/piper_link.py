@@ -82,6 +82,8 @@ class LinkHealth:
     """Seconds since the last gripper frame whose opening was outside the stroke (inf: never)."""
     gripper_implausible_mm: float = math.nan
     """That frame's opening (mm)."""
+    arm_error_code: int = 0
+    """Error code of the arm status frame 0x2A1 (bytes 6-7; see ``protocol.arm_error_joints``)."""
 
 
 @dataclass
@@ -324,6 +326,7 @@ class PiperLink:
             gripper_enabled=bool(fb.gripper_status & (1 << P.BIT_ENABLED)), malformed_frames=self._malformed,
             gripper_implausible_age=now - self._implausible_t,
             gripper_implausible_mm=self._implausible_counts / 1000.0,
+            arm_error_code=self._arm_error_code(),
         )
 
     # ------------------------------------------------------------------ internals
@@ -338,6 +341,10 @@ class PiperLink:
     def _last_good_stroke(self) -> float | None:
         data = self._last_data.get(P.ID_GRIPPER_FEEDBACK)
         return stroke_from_sdk(P.unpack_gripper_feedback(data)[0]) if data is not None else None
+
+    def _arm_error_code(self) -> int:
+        data = self._last_data.get(P.ID_ARM_STATUS)
+        return P.unpack_status(data)[6] if data is not None else 0
 
     def _raw_byte(self, arb: int, index: int) -> int:
         data = self._last_data.get(arb)

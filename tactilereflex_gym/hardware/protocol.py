@@ -58,6 +58,9 @@ GRIPPER_FAULT_BITS = {
     BIT_SENSOR_OR_COLLISION: "sensor_fault",
     BIT_DRIVER_ERROR: "driver_error",
 }
+BIT_DRIVER_STALL = BIT_HOMED_OR_STALL
+"""In the driver status (0x261-0x266 byte 5) bit 7 is stall protection (piper_sdk
+``foc_status.stall_status``); in the gripper status it is the homing flag, not a fault."""
 DRIVER_FAULT_BITS = {
     BIT_VOLTAGE_LOW: "voltage_low",
     BIT_MOTOR_OVERTEMP: "motor_overtemperature",
@@ -66,6 +69,11 @@ DRIVER_FAULT_BITS = {
     BIT_SENSOR_OR_COLLISION: "collision_protection",
     BIT_DRIVER_ERROR: "driver_error",
 }
+
+# 0x2A1 bytes 6-7: one big-endian u16 error code, as piper_sdk reads it (ArmMsgFeedbackStatus.err_code):
+# byte 6 = bits 8-13 "joint 1-6 angle limit exceeded", byte 7 = bits 0-5 "joint 1-6 communication fault"
+ERR_CODE_LIMIT_SHIFT = 8
+ERR_CODE_COMM_SHIFT = 0
 
 _PAIR = struct.Struct(">ii")
 _GRIPPER_CTRL = struct.Struct(">iHBB")
@@ -105,6 +113,19 @@ def stroke_plausible(counts: int) -> bool:
 
 def pack_status(ctrl_mode: int, arm_status: int, mode_feed: int, motion_status: int, err: int) -> bytes:
     return _STATUS.pack(ctrl_mode, arm_status, mode_feed, 0, motion_status, 0, err & 0xFFFF)
+
+
+def unpack_status(data: bytes) -> tuple[int, int, int, int, int, int, int]:
+    """(ctrl_mode, arm_status, mode_feed, teach, motion, trajectory, err_code) of a 0x2A1 frame."""
+    return _STATUS.unpack(bytes(data[:8]))
+
+
+def arm_error_joints(err_code: int) -> tuple[tuple[int, ...], tuple[int, ...]]:
+    """Joints (1-6) of a 0x2A1 error code: (angle limit exceeded, communication fault)."""
+    def joints(shift: int) -> tuple[int, ...]:
+        return tuple(j + 1 for j in range(6) if err_code & (1 << (shift + j)))
+
+    return joints(ERR_CODE_LIMIT_SHIFT), joints(ERR_CODE_COMM_SHIFT)
 
 
 def pack_driver_low(status: int, volt_dv: int = 240, foc_temp: int = 30, motor_temp: int = 30) -> bytes:

@@ -28,6 +28,9 @@ FAULT_CAN_FROZEN = "can_frozen"
 FAULT_GRIPPER_IMPLAUSIBLE = "gripper_implausible"
 FAULT_GRIPPER_ERROR = "gripper_error"
 FAULT_DRIVER_ERROR = "driver_error"
+FAULT_DRIVER_STALL = "driver_stall"
+FAULT_JOINT_COMM = "joint_comm_error"
+FAULT_JOINT_LIMIT = "joint_angle_limit"
 FAULT_ARM_STATUS = "arm_status"
 FAULT_GRIPPER_DISABLED = "gripper_disabled"
 FAULT_CAMERA_STOPPED = "camera_stopped"
@@ -137,6 +140,17 @@ class Watchdog:
             bits = P.fault_names(status, P.DRIVER_FAULT_BITS)
             if bits:
                 return Fault(FAULT_DRIVER_ERROR, f"joint {i} driver reports {', '.join(bits)} (0x{status:02x})", now)
+            if status & (1 << P.BIT_DRIVER_STALL):
+                return Fault(FAULT_DRIVER_STALL, f"joint {i} driver reports stall protection (0x{status:02x}): the "
+                             "joint is blocked; check for a collision or an overload", now)
+        limit, comm = P.arm_error_joints(h.arm_error_code)
+        if comm:
+            return Fault(FAULT_JOINT_COMM, f"arm status reports a communication fault of joint(s) "
+                         f"{', '.join(map(str, comm))} (0x2A1 error code 0x{h.arm_error_code:04x}); check the "
+                         "arm's internal CAN wiring", now)
+        if limit:
+            return Fault(FAULT_JOINT_LIMIT, f"arm status reports the angle limit exceeded on joint(s) "
+                         f"{', '.join(map(str, limit))} (0x2A1 error code 0x{h.arm_error_code:04x})", now)
         if h.arm_status != 0:
             return Fault(FAULT_ARM_STATUS, f"arm status code 0x{h.arm_status:02x} (1 = e-stop, 5 = joint "
                          "communication error, 7 = collision; see piper_sdk GetArmStatus)", now)
