@@ -171,6 +171,8 @@ def test_unknown_channel_set():
         (None, ctl.FAULT_NO_READING),
         (reading(sensor(sy=5.0, valid=False)), ctl.FAULT_INVALID_READING),
         (reading(sensor(sy=math.nan)), ctl.FAULT_NONFINITE),
+        # a NaN EMA of the right sensor that max() dropped from the aggregate (issue 16)
+        (reading(sensor(), sensor(sy_ema=math.nan)), ctl.FAULT_NONFINITE),
     ],
 )
 def test_fails_closed_while_holding(rd, fault):

@@ -280,3 +280,55 @@ def test_proxies_pickle_and_copy(backend):
     expected = px.update(*frames).to_dict()
     for c in clones:
         assert c.update(*frames).to_dict() == expected
+
+
+class _NanOnce:
+    """A flow backend that returns NaN once, when armed, and otherwise the real shear."""
+
+    def __init__(self, backend) -> None:
+        self.backend, self.armed = backend, False
+
+    def shear(self, prev, cur, mask):
+        if self.armed:
+            self.armed = False
+            return float("nan")
+        return self.backend.shear(prev, cur, mask)
+
+
+@pytest.mark.parametrize("side", [0, 1], ids=["left", "right"])
+def test_one_nan_shear_faults_that_cycle_only(side):
+    """Issue 16: a NaN from the flow backend must raise a fault for its cycle and leave later cycles
+    (EMA and the max over sensors) as if it had never come."""
+    import math
+
+    from tactilereflex_gym.reflex import ReflexController, ReflexState
+
+    s = (SyntheticSensor((120, 160), seed=11), SyntheticSensor((120, 160), seed=12))
+    p = ReflexParams(n_min=25, f_stop=0.1, parallel_sensors=False)
+    px, ctl = TactileProxies(p), ReflexController(p)
+    px.set_reference(s[0].render(None), s[1].render(None))
+    patch = ContactPatch(80, 60, 40, 30)
+    for k in range(4):
+        shift = 0.3 * k  # some shear on both sensors, so that both EMAs are non-zero
+        r = px.update(s[0].render(patch, shift), s[1].render(patch, shift))
+        ctl.step(r, 0.03)
+    assert ctl.state is ReflexState.HOLDING and r.left.sy_ema > 0 and r.right.sy_ema > 0
+    nan_once = _NanOnce(px._sensors[side].backend)
+    px._sensors[side].backend = nan_once
+    nan_once.armed = True
+    bad = px.update(s[0].render(patch, 1.2), s[1].render(patch, 1.2))
+    assert not bad.valid and math.isnan((bad.left, bad.right)[side].sy_raw)
+    assert ctl.step(bad, 0.03).fault is not None
+    for _ in range(2):
+        r = px.update(s[0].render(patch, 1.2), s[1].render(patch, 1.2))
+        assert r.valid and math.isfinite(r.left.sy_ema) and math.isfinite(r.right.sy_ema)
+        assert r.sy_ema_max == max(r.left.sy_ema, r.right.sy_ema)
+        assert ctl.step(r, 0.03).fault is None
+
+
+def test_aggregates_keep_a_nan_of_either_sensor():
+    import math
+
+    assert math.isnan(px_mod._max_or_nan(1.0, math.nan)) and math.isnan(px_mod._max_or_nan(math.nan, 1.0))
+    assert px_mod._max_or_nan(1.0, 2.0) == 2.0
+    assert px_mod._ema(0.5, math.nan, 0.3) == 0.5 and px_mod._ema(None, math.nan, 0.3) is None

@@ -151,8 +151,9 @@ class ReflexController:
         if not reading.valid:
             return FAULT_INVALID_READING
         lt, rt = reading.left, reading.right
+        # per sensor as well as the aggregates: an aggregate taken with Python's max() can hide a NaN
         if not _finite(lt.fn_raw, rt.fn_raw, lt.sy_raw, rt.sy_raw, reading.fn_ema_max, reading.sy_ema_max,
-                       reading.cop_y_mean, lt.fn_ema, rt.fn_ema):
+                       reading.cop_y_mean, lt.fn_ema, rt.fn_ema, lt.sy_ema, rt.sy_ema):
             return FAULT_NONFINITE
         return None
 

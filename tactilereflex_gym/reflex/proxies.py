@@ -42,6 +42,21 @@ _MIN_SPREAD = 2.0
 _MIN_BACKGROUND = 25
 
 
+def _ema(prev: float | None, raw: float, alpha: float) -> float | None:
+    """One EMA step. A non-finite ``raw`` leaves the EMA as it was: that cycle's reading is
+    invalid, and one NaN must not stay in the average for the rest of the grasp."""
+    if not math.isfinite(raw):
+        return prev
+    return raw if prev is None else alpha * raw + (1 - alpha) * prev
+
+
+def _max_or_nan(a: float, b: float) -> float:
+    """max(a, b), NaN when either is NaN (Python's max silently drops a NaN in second position)."""
+    if math.isnan(a) or math.isnan(b):
+        return math.nan
+    return max(a, b)
+
+
 def _roughness(frame: np.ndarray) -> float:
     """Mean |horizontal neighbour difference| on every 8th row: a gel image is smooth, garbage
     (corrupted transfer, random noise) is not."""
@@ -181,10 +196,10 @@ class _Sensor:
         sy_raw = 0.0
         if in_contact and self.prev is not None:
             sy_raw = float(self.backend.shear(self.prev, frame, mask))
-        valid = plausible and support <= p.max_support_fraction * h * w and math.isfinite(sy_raw)
-        a = p.alpha
-        self.fn_ema = fn_raw if self.fn_ema is None else a * fn_raw + (1 - a) * self.fn_ema
-        self.sy_ema = sy_raw if self.sy_ema is None else a * sy_raw + (1 - a) * self.sy_ema
+        valid = (plausible and support <= p.max_support_fraction * h * w and math.isfinite(sy_raw)
+                 and math.isfinite(fn_raw))
+        self.fn_ema = _ema(self.fn_ema, fn_raw, p.alpha)
+        self.sy_ema = _ema(self.sy_ema, sy_raw, p.alpha)
         self.prev = frame
         # grown by the opening kernel so the contact's faint rim stays out of the background sample
         self.prev_mask = cv2.dilate(mask, self.kernel) if p.brightness_compensation else None
@@ -194,8 +209,8 @@ class _Sensor:
             sy_raw=sy_raw,
             support=support,
             in_contact=in_contact,
-            fn_ema=self.fn_ema,
-            sy_ema=self.sy_ema,
+            fn_ema=math.nan if self.fn_ema is None else self.fn_ema,
+            sy_ema=math.nan if self.sy_ema is None else self.sy_ema,
             valid=valid,
             brightness_offset=offset,
         )
@@ -282,8 +297,8 @@ class TactileProxies:
         return ProxyReading(
             left=rl,
             right=rr,
-            fn_ema_max=max(rl.fn_ema, rr.fn_ema),
-            sy_ema_max=max(rl.sy_ema, rr.sy_ema),
+            fn_ema_max=_max_or_nan(rl.fn_ema, rr.fn_ema),
+            sy_ema_max=_max_or_nan(rl.sy_ema, rr.sy_ema),
             cop_y_mean=cop_y_mean,
             dual_contact=dual,
         )
