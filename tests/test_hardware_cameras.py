@@ -81,3 +81,33 @@ def test_pair_skew_and_stop(no_leaks):
         assert [h.name for h in pair.health()] == ["left", "right"]
     finally:
         pair.stop()
+
+
+def test_noise_threshold_comes_from_the_cameras_own_no_contact_capture(no_leaks):
+    from tactilereflex_gym.reflex.frame_noise import noise_threshold, row_noise_level
+    from tactilereflex_gym.reflex.synthetic import SyntheticSensor
+
+    limits = []
+    for noise_std in (2.0, 12.0):
+        sensor = SyntheticSensor((48, 64), seed=4, noise_std=noise_std)
+        src = RenderedSource("left", lambda t, s=sensor: s.render(None), fps=60.0)
+        with src:
+            assert src.noise_limit is None  # no check before the capture
+            src.capture_noise(5)
+            t0 = time.monotonic()
+            while src.capturing and time.monotonic() - t0 < 2.0:
+                time.sleep(0.01)
+            assert not src.capturing and src.noise_level >= row_noise_level(sensor.render(None)) - 3
+            assert src.noise_limit == noise_threshold(src.noise_level)
+            assert src.health().noise is None
+            src.inject_fault(garbage="torn")
+            time.sleep(0.1)
+            h = src.health()
+            assert h.garbage is None and h.noise is not None and "sampled rows are noise" in h.noise
+            src.clear_fault()
+            time.sleep(0.05)
+            assert src.health().noise is not None  # a torn frame stays reported for camera_stale_s
+            time.sleep(src.config.camera_stale_s + 0.05)
+            assert src.health().noise is None
+        limits.append(src.noise_limit)
+    assert limits[0] < limits[1]

@@ -236,6 +236,8 @@ CAMERA_FAULTS = [
     ("black", dict(garbage="black"), "camera_garbage"),
     ("saturated", dict(garbage="saturated"), "camera_garbage"),
     ("wrong_size", dict(garbage="size"), "camera_garbage"),
+    ("noise", dict(garbage="noise"), "camera_noise"),
+    ("torn", dict(garbage="torn"), "camera_noise"),
 ]
 
 
@@ -327,3 +329,40 @@ def test_gripper_reading_outside_the_stroke_is_a_fault_and_the_hold_keeps_the_ob
             assert t["narrowest_cmd"] >= min(held, before.stroke) - 1e-4, f"after the {what} the hold closed further"
             assert t["max_effort"] <= before.effort_cmd, f"after the {what} the effort went up"
             assert t["fingers"][1] <= before.stroke + 1e-3, f"after the {what} the fingers opened"
+
+
+def test_torn_frames_behind_the_reflex_never_raise_the_effort(no_leaks):
+    """Issue 16: torn frames (a tenth of the rows random bytes) reach the reflex wrapper during a
+    hold; the camera watchdog holds the gripper and the reflex never asks for more effort."""
+    from tactilereflex_gym.hardware.watchdog import FAULT_CAMERA_NOISE
+    from wrappers import TactileReflexWrapper
+
+    with simulated_env(watchdog=CAMERA_UNDER_TEST) as (env, node, scene):
+        wrapped = TactileReflexWrapper(env, params="soft")
+        try:
+            try:
+                wrapped.reset()
+            except RuntimeError as exc:
+                _overloaded(str(exc))
+            act = np.concatenate([env.home_qpos, [0.0, 1200.0]]).astype(np.float32)
+            for _ in range(40):
+                _, _, terminated, _, info = wrapped.step(act)
+                if terminated:
+                    _overloaded(info["reason"])
+                if info["reflex"]["state"] == "HOLDING" and node.snapshot().stalled:
+                    break
+            assert info["reflex"]["state"] == "HOLDING"
+            effort_before = max(node.snapshot().effort_cmd, info["reflex"]["sent_cmd"][1])
+            env.cameras.right.inject_fault(garbage="torn")
+            sent = []
+            for _ in range(6):
+                _, _, terminated, _, info = wrapped.step(act)
+                sent.append(info["reflex"]["sent_cmd"][1])
+                if terminated:
+                    break
+            assert terminated and info["fault"]["code"] == FAULT_CAMERA_NOISE, info["reason"]
+            assert max(sent) <= effort_before
+            assert _settled(env, node)
+            assert node.snapshot().effort_cmd <= effort_before
+        finally:
+            wrapped.close()

@@ -6,7 +6,8 @@ between them unchanged. Arm mode ``"joint"`` only: absolute joint targets (rad),
 joint limits and to ``max_joint_step`` rad per step from the last target.
 
 Lifecycle (each step logged): ``connect()`` opens CAN and cameras, ``enable()`` enables the motors
-in CAN/MOVE J mode, ``home()`` moves to ``home_qpos`` with the gripper open, ``close()`` leaves the
+in CAN/MOVE J mode, ``home()`` moves to ``home_qpos`` with the gripper open (``reset()`` then takes
+the cameras' no-contact noise capture that sets their noise thresholds), ``close()`` leaves the
 robot in the safe state: no further motion commands (the arm holds its last target, motors stay
 enabled so it does not fall), the gripper holds its current opening at the last commanded effort (not
 raised, not lowered), then the CAN link and camera threads are stopped. ``with PiperEnv(...) as env:``
@@ -254,6 +255,8 @@ class PiperEnv(gymnasium.Env):
             self._recover()
         if self.home_on_reset:
             self.home()
+        # the gripper is open now: the frames show no contact, the cameras' own noise
+        self.cameras.capture_noise()
         self._steps = 0
         self._ended = None
         self._overruns = 0
@@ -278,6 +281,9 @@ class PiperEnv(gymnasium.Env):
             warnings.warn(WARN_STEP_AFTER_END.format(reason=self._ended), stacklevel=2)
             obs = self._last_obs if self._last_obs is not None else self._observe()
             return obs, 0.0, True, False, self._info(obs, self.supervisor.fault)
+        if self.supervisor.fault is None:
+            # the watchdog's verdict on the data this command was computed from, not up to a poll later
+            self.supervisor.check_now()
         self._command(a)
         self._wait_tick()
         self._steps += 1

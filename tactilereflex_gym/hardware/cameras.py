@@ -9,12 +9,13 @@ from __future__ import annotations
 
 import logging
 import os
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from tactilereflex_gym.hardware.frames import Frame, FrameSource, PlaybackSource
+from tactilereflex_gym.hardware.frames import NOISE_CAPTURE_FRAMES, Frame, FrameSource, PlaybackSource
 from tactilereflex_gym.hardware.watchdog import WatchdogConfig
 
 log = logging.getLogger(__name__)
@@ -140,3 +141,16 @@ class TactilePair:
 
     def health(self):
         return [self.left.health(), self.right.health()]
+
+    def capture_noise(self, n_frames: int = NOISE_CAPTURE_FRAMES, timeout: float = 1.0) -> bool:
+        """Set both cameras' noise thresholds from their next ``n_frames`` frames (no contact: the
+        gripper must be open); False when a camera did not deliver them within ``timeout`` s."""
+        for cam in (self.left, self.right):
+            cam.capture_noise(n_frames)
+        deadline = time.monotonic() + timeout
+        while (self.left.capturing or self.right.capturing) and time.monotonic() < deadline:
+            time.sleep(0.005)
+        late = [cam.name for cam in (self.left, self.right) if cam.capturing]
+        if late:
+            log.warning("no-contact noise capture incomplete for the %s camera(s)", ", ".join(late))
+        return not late

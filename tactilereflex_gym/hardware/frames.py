@@ -2,7 +2,9 @@
 
 Every source grabs frames in its own thread, so a slow camera never blocks the control loop;
 :meth:`FrameSource.latest` returns the newest grayscale frame with its monotonic timestamp, and
-:meth:`FrameSource.health` what the watchdog needs (age, time since the content changed, garbage).
+:meth:`FrameSource.health` what the watchdog needs (age, time since the content changed, garbage,
+noise). Each frame is classified before it is published, so whoever reads a bad frame finds it
+already reported; a bad frame stays reported for ``camera_stale_s``, so that no poll misses it.
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from tactilereflex_gym.hardware.watchdog import FrameHealth, WatchdogConfig
+from tactilereflex_gym.reflex.frame_noise import ROW_STEP, noise_threshold, noisy_rows, row_noise_level
 
 log = logging.getLogger(__name__)
 
@@ -30,6 +33,13 @@ ERR_FRAME_SIZE = (
 )
 ERR_PLAYBACK_EMPTY = "no frames to play from {spec}: give a non-empty (N, H, W) uint8 array or a video file"
 ERR_VIDEO_OPEN = "cannot open tactile video {path}: check the path and that OpenCV can decode it"
+NOISE_DETAIL = (
+    "{n} of {rows} sampled rows are noise (median |horizontal difference| over {limit:.1f} grey levels; this "
+    "camera's own no-contact level is {level:.1f}): a bad cable or a USB transfer error?"
+)
+
+NOISE_CAPTURE_FRAMES = 5
+"""Frames of the no-contact capture that sets a camera's noise threshold."""
 
 
 @dataclass(frozen=True)
@@ -67,6 +77,14 @@ class FrameSource:
         self._latest: Frame | None = None
         self._last_change = -np.inf
         self._garbage: str | None = None
+        self._noise: str | None = None
+        self._bad_t = -np.inf
+        self.noise_level: float | None = None
+        """This camera's row noise level on its no-contact capture (grey levels), once captured."""
+        self.noise_limit: float | None = None
+        """Row level above which a frame is noise; None (no check) until a capture."""
+        self._capture: list[float] | None = None
+        self._capture_n = 0
         self._lock = threading.Lock()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
@@ -125,8 +143,21 @@ class FrameSource:
         f = self._latest
         if f is None:
             return FrameHealth(self.name, np.inf, np.inf, None)
+        recent = not (now - self._bad_t > self.config.camera_stale_s)
         # frozen = identical frames keep arriving; a stream that delivers nothing is caught by the age
-        return FrameHealth(self.name, now - f.t, f.t - self._last_change, self._garbage)
+        return FrameHealth(self.name, now - f.t, f.t - self._last_change, self._garbage if recent else None,
+                           self._noise if recent else None)
+
+    # ---------------------------------------------------------------- noise threshold
+    def capture_noise(self, n_frames: int = NOISE_CAPTURE_FRAMES) -> None:
+        """Measure this camera's own row noise level on its next ``n_frames`` usable frames, which
+        must show no contact, and set :attr:`noise_limit` from it (see :mod:`~tactilereflex_gym.reflex.frame_noise`)."""
+        with self._lock:
+            self._capture, self._capture_n = [], max(1, int(n_frames))
+
+    @property
+    def capturing(self) -> bool:
+        return self._capture is not None
 
     # ---------------------------------------------------------------- fault injection (tests, dry runs)
     def inject_fault(self, stop: bool = False, freeze: bool = False, garbage: str | None = None) -> None:
@@ -159,6 +190,24 @@ class FrameSource:
         if int(img.min()) > c.saturated_min:
             return f"saturated (min grey {int(img.min())} > {c.saturated_min}); fix the exposure"
         return None
+
+    def _noise_of(self, img: np.ndarray) -> str | None:
+        limit = self.noise_limit
+        if limit is None:
+            return None
+        n = noisy_rows(img, limit)
+        if n == 0:
+            return None
+        return NOISE_DETAIL.format(n=n, rows=len(range(0, img.shape[0], ROW_STEP)), limit=limit, level=self.noise_level)
+
+    def _capture_frame(self, img: np.ndarray) -> None:
+        self._capture.append(row_noise_level(img))
+        if len(self._capture) >= self._capture_n:
+            self.noise_level = max(self._capture)
+            self.noise_limit = noise_threshold(self.noise_level)
+            self._capture = None
+            log.info("%s tactile camera: no-contact row noise level %.1f grey levels; rows over %.1f are noise",
+                     self.name, self.noise_level, self.noise_limit)
 
     def _run(self) -> None:
         while not self._stop.is_set():
@@ -194,7 +243,12 @@ class FrameSource:
             with self._lock:
                 if prev is None or prev.image.shape != img.shape or not np.array_equal(prev.image, img):
                     self._last_change = now
-                self._garbage = self._classify(img)
+                garbage = self._classify(img)
+                noise = None if garbage is not None else self._noise_of(img)
+                if garbage is not None or noise is not None:
+                    self._garbage, self._noise, self._bad_t = garbage, noise, now
+                if garbage is None and noise is None and self._capture is not None:
+                    self._capture_frame(img)
                 if prev is not None:
                     self.max_gap = max(self.max_gap, now - prev.t)
                 self._seq += 1

@@ -36,6 +36,7 @@ FAULT_GRIPPER_DISABLED = "gripper_disabled"
 FAULT_CAMERA_STOPPED = "camera_stopped"
 FAULT_CAMERA_FROZEN = "camera_frozen"
 FAULT_CAMERA_GARBAGE = "camera_garbage"
+FAULT_CAMERA_NOISE = "camera_noise"
 FAULT_LINK_ERROR = "link_error"
 FAULT_INVALID_ACTION = "invalid_action"
 
@@ -103,7 +104,9 @@ class FrameHealth:
     unchanged_s: float
     """Seconds between the last content change and the newest (identical) frame."""
     garbage: str | None
-    """Why the last frame is unusable (wrong size, all black, saturated), or None."""
+    """Why a recent frame is unusable (wrong size, all black, saturated), or None."""
+    noise: str | None = None
+    """Why a recent frame is noise or torn (:mod:`tactilereflex_gym.reflex.frame_noise`), or None."""
 
 
 def _over(value: float, limit: float) -> bool:
@@ -176,6 +179,8 @@ class Watchdog:
         for f in frames:
             if f.garbage is not None:
                 return Fault(FAULT_CAMERA_GARBAGE, f"{f.name} tactile camera: {f.garbage}", now)
+            if f.noise is not None:
+                return Fault(FAULT_CAMERA_NOISE, f"{f.name} tactile camera: {f.noise}", now)
             if _over(f.age, c.camera_stale_s):
                 return Fault(FAULT_CAMERA_STOPPED, f"{f.name} tactile camera: no frame for {f.age:.3f} s "
                              f"(limit {c.camera_stale_s:.3f} s); check its USB cable", now)

@@ -19,6 +19,7 @@ import cv2
 import numpy as np
 
 from tactilereflex_gym.reflex.flow import make_backend
+from tactilereflex_gym.reflex.frame_noise import noise_threshold, noisy_rows, row_noise_level
 from tactilereflex_gym.reflex.frames import ERR_REF_MISMATCH, check_pair
 from tactilereflex_gym.reflex.params import RESOLUTION_NOTE, ReflexParams
 
@@ -81,7 +82,9 @@ class SensorReading:
     fn_ema: float
     sy_ema: float
     valid: bool = True
-    """False when the frame is implausible (uniform image, support over max_support_fraction)."""
+    """False when the frame is implausible (uniform image, rough or noisy rows (see
+    :mod:`~tactilereflex_gym.reflex.frame_noise`), support over max_support_fraction) or a proxy
+    is not finite."""
     brightness_offset: float = 0.0
     """Global grey-level offset of I - I_ref that was cancelled."""
 
@@ -138,6 +141,7 @@ class _Sensor:
         self.ref_f: np.ndarray | None = None
         self.ref_u8: np.ndarray | None = None
         self.ref_rough = 1.0
+        self.noise_limit = math.inf
         self.reset()
 
     def reset(self) -> None:
@@ -151,6 +155,8 @@ class _Sensor:
         self.ref_f = frame.astype(np.float32)
         self.ref_u8 = frame.copy()
         self.ref_rough = max(_roughness(frame), 1.0)
+        # the reference is a no-contact frame: its row noise level is this camera's own
+        self.noise_limit = noise_threshold(row_noise_level(frame))
 
     def refresh_reference(self, frame: np.ndarray) -> None:
         assert self.ref_f is not None
@@ -162,7 +168,8 @@ class _Sensor:
         assert self.ref_u8 is not None
         grid = frame[::_GRID, ::_GRID]
         lo, hi = np.percentile(grid, (2, 98))
-        plausible = bool(hi - lo >= _MIN_SPREAD) and _roughness(frame) <= self.p.max_roughness_ratio * self.ref_rough
+        plausible = (bool(hi - lo >= _MIN_SPREAD) and _roughness(frame) <= self.p.max_roughness_ratio * self.ref_rough
+                     and noisy_rows(frame, self.noise_limit) == 0)
         if not self.p.brightness_compensation:
             return cv2.absdiff(frame, self.ref_u8), 0.0, plausible
         # the global shift is the median of I - I_ref over the grid pixels that were not in
