@@ -94,7 +94,7 @@ def test_commands_refused_when_latched(node_link):
     assert wait_until(lambda: abs(link.feedback().stroke - squeezed) < 1e-4, 2.0)  # stalled, feedback caught up
     n = node.snapshot().n_gripper_cmds
     stroke, effort = link.safe_hold("test")
-    assert effort == 2000 and stroke == pytest.approx(squeezed, abs=1e-4)  # held where it is, effort kept
+    assert effort == 2000 and stroke == 0.0  # the last command: narrower than measured, effort kept
     with pytest.raises(RuntimeError, match="latched in safe hold"):
         link.send_gripper(0.0, 5000)
     with pytest.raises(RuntimeError, match="latched in safe hold"):
@@ -117,6 +117,7 @@ def test_safe_hold_uses_the_last_good_gripper_frame_not_the_sdk_default(node_lin
     real = link.feedback()
     monkeypatch.setattr(link, "feedback", lambda: Feedback(q=real.q, stroke=0.0, effort=0.0, gripper_status=0,
                                                            ages=real.ages))
+    link.stroke_cmd = 0.06  # as if an opening had just been asked for: the hold is the measured opening
     stroke, effort = link.safe_hold("gripper frames malformed")
     assert stroke == pytest.approx(squeezed, abs=2e-4) and effort == 2000
 
@@ -147,6 +148,7 @@ def test_gripper_frames_outside_the_stroke_are_kept_from_sdk_and_hold(node_link)
     h = link.health()
     assert h.gripper_implausible_mm == pytest.approx(100.0)
     assert link.feedback().stroke == pytest.approx(squeezed, abs=1e-4)  # the SDK never parsed 100 mm
+    link.stroke_cmd = 0.06  # as if an opening had just been asked for: the hold is the measured opening
     stroke, effort = link.safe_hold("test")
     assert stroke == pytest.approx(squeezed, abs=1e-4) and effort == 2000
 

@@ -131,7 +131,7 @@ LINK_FAULTS = [
 def test_link_faults_detected_in_time_and_safe(no_leaks, name, fault, code):
     with simulated_env(watchdog=CAN_UNDER_TEST) as (env, node, scene):
         act = _grasp(env, node)
-        effort_before = node.snapshot().effort_cmd
+        effort_before, fingers = node.snapshot().effort_cmd, node.snapshot().stroke
         n_joint = node.snapshot().n_joint_cmds
         env.supervisor.max_poll_gap = 0.0
         t_inj = time.monotonic()
@@ -149,7 +149,8 @@ def test_link_faults_detected_in_time_and_safe(no_leaks, name, fault, code):
         s = node.snapshot()
         assert s.n_joint_cmds == n_joint, "a joint command went out after the fault"
         assert s.effort_cmd == effort_before, "the safe hold changed the effort"
-        assert s.stroke_target == pytest.approx(s.stroke, abs=2e-3), "the gripper was not held where it is"
+        assert s.stroke_target <= fingers + 1e-4, "the safe hold commanded a wider opening"
+        assert s.stroke == pytest.approx(fingers, abs=1e-3), "the fingers moved after the fault"
         if "malformed" in name:
             assert env.link.health().malformed_frames > 0
 
@@ -213,8 +214,12 @@ def test_frozen_feedback_detected_while_only_the_gripper_moves(no_leaks):
         while env.supervisor.fault is None and time.monotonic() - t_inj < 1.0:
             env.step(act)
         f = env.supervisor.fault
+        fingers = node.snapshot().stroke
         assert f is not None and f.code == "can_frozen", f
         _assert_in_time(env, f, t_inj, DETECT_S, "frozen CAN values, gripper closing")
+        # the last measured opening is stale (wider than the closing fingers): holding it would open them
+        after = _track(node, 0.3)
+        assert after["fingers"][1] <= fingers + 5e-4 and after["max_effort"] <= 1500
 
 
 def test_frozen_feedback_of_a_still_arm_is_not_detectable(no_leaks):
@@ -245,7 +250,7 @@ CAMERA_FAULTS = [
 def test_camera_faults_detected_in_time_and_safe(no_leaks, name, fault, code):
     with simulated_env(watchdog=CAMERA_UNDER_TEST) as (env, node, scene):
         act = _grasp(env, node)
-        effort_before = node.snapshot().effort_cmd
+        effort_before, fingers = node.snapshot().effort_cmd, node.snapshot().stroke
         env.supervisor.max_poll_gap = 0.0
         t_inj = time.monotonic()
         env.cameras.right.inject_fault(**fault)
@@ -260,7 +265,7 @@ def test_camera_faults_detected_in_time_and_safe(no_leaks, name, fault, code):
         assert _settled(env, node), "the safe-hold command did not reach the node"
         s = node.snapshot()
         assert s.effort_cmd == effort_before
-        assert s.stroke_target == pytest.approx(s.stroke, abs=2e-3)
+        assert s.stroke_target <= fingers + 1e-4 and s.stroke == pytest.approx(fingers, abs=1e-3)
 
 
 def test_strict_mode_raises_naming_the_fault(no_leaks):
@@ -287,8 +292,8 @@ def test_reset_recovers_once_the_fault_is_gone(no_leaks):
 
 
 def _track(node, window_s: float) -> dict:
-    """Largest/smallest commanded opening, largest commanded effort and the finger travel seen by the
-    node over ``window_s`` (sampled every 2 ms)."""
+    """Widest commanded opening, largest commanded effort and the finger travel seen by the node over
+    ``window_s`` (sampled every 2 ms)."""
     stroke_t, effort, fingers = [], [], []
     deadline = time.monotonic() + window_s
     while time.monotonic() < deadline:
@@ -297,8 +302,7 @@ def _track(node, window_s: float) -> dict:
         effort.append(s.effort_cmd)
         fingers.append(s.stroke)
         time.sleep(0.002)
-    return dict(widest_cmd=max(stroke_t), narrowest_cmd=min(stroke_t), max_effort=max(effort),
-                fingers=(min(fingers), max(fingers)))
+    return dict(widest_cmd=max(stroke_t), max_effort=max(effort), fingers=(min(fingers), max(fingers)))
 
 
 @pytest.mark.parametrize("reading", [0.100, -0.020], ids=["100mm", "minus20mm"])
@@ -326,9 +330,9 @@ def test_gripper_reading_outside_the_stroke_is_a_fault_and_the_hold_keeps_the_ob
         after_close = _track(node, 0.1)
         for what, t in (("fault", after_fault), ("silence", after_silence), ("close", after_close)):
             assert t["widest_cmd"] <= held + 1e-4, f"after the {what} the hold opened to {t['widest_cmd']} m"
-            assert t["narrowest_cmd"] >= min(held, before.stroke) - 1e-4, f"after the {what} the hold closed further"
             assert t["max_effort"] <= before.effort_cmd, f"after the {what} the effort went up"
             assert t["fingers"][1] <= before.stroke + 1e-3, f"after the {what} the fingers opened"
+            assert t["fingers"][0] >= before.stroke - 1e-3, f"after the {what} the fingers closed further"
 
 
 def test_torn_frames_behind_the_reflex_never_raise_the_effort(no_leaks):

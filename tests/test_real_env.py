@@ -114,11 +114,13 @@ def test_close_after_exception_leaves_safe_state(no_leaks):
                 act = np.concatenate([env.home_qpos, [0.0, 1800.0]]).astype(np.float32)
                 for _ in range(20):
                     env.step(act)
+                fingers = node.snapshot().stroke
                 raise ZeroDivisionError("user code failed mid-episode")
         assert not env.link.connected and env.link.latched == "env closed"
-        assert wait_until(lambda: node.snapshot().stroke_target == pytest.approx(node.snapshot().stroke, abs=2e-3), 1.0)
+        time.sleep(0.1)
         s = node.snapshot()
-        assert s.effort_cmd <= 1800 and s.stroke_target == pytest.approx(s.stroke, abs=2e-3)
+        assert s.effort_cmd <= 1800 and s.stroke_target <= fingers + 1e-4  # no more squeeze, never wider
+        assert s.stroke == pytest.approx(fingers, abs=1e-3)  # still holding the object
         assert s.arm_enabled and s.gripper_enabled  # motors stay on: the arm does not fall
         env.close()  # idempotent
 

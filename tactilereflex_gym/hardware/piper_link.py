@@ -255,23 +255,25 @@ class PiperLink:
     def safe_hold(self, reason: str, fault: bool = True) -> tuple[float, float]:
         """Latch: refuse further motion, hold the gripper where it is without raising effort.
 
-        Joint targets are not re-sent (the arm stays at its last target). The gripper is told to
-        hold the last plausible measured opening (clipped to the 0-70 mm stroke) at the last
-        commanded effort: never more squeeze, never wider, and not less either (a held object must
-        not drop because a camera failed). Returns the (stroke, effort) sent. Safe to call
-        repeatedly and from any thread.
+        Joint targets are not re-sent (the arm stays at its last target). The gripper keeps its last
+        commanded opening but never wider than the last plausible measured one (clipped to the
+        0-70 mm stroke), at the last commanded effort: never more squeeze, never wider, and not less
+        either (a held object must not drop because a camera failed). Returns the (stroke, effort)
+        sent. Safe to call repeatedly and from any thread.
         """
         with self._cmd_lock:
             first = self._latched is None
             self._latched = self._latched or reason
             # the opening from the last plausible gripper frame this link accepted, not the SDK's
             # parsed state: that can still be a default 0 (= fully closed) when the gripper frames
-            # stop or go bad early; with neither a measurement nor a command the gripper is left alone
-            stroke = self._last_good_stroke()
-            if stroke is None and self.stroke_cmd is not None and math.isfinite(self.stroke_cmd):
-                stroke = self.stroke_cmd
-            if stroke is not None:
-                stroke = _in_stroke(stroke)
+            # stop or go bad early. The measurement may be stale (frozen or silent feedback while
+            # the fingers close): the last command, when narrower, is where they are going anyway, and
+            # re-sending the measured opening would open them again, maybe off a just-grasped
+            # object. With neither a measurement nor a command the gripper is left alone.
+            measured = self._last_good_stroke()
+            commanded = self.stroke_cmd if self.stroke_cmd is not None and math.isfinite(self.stroke_cmd) else None
+            known = [v for v in (measured, commanded) if v is not None]
+            stroke = _in_stroke(min(known)) if known else None
             effort = max(self.effort_cmd, 0.0) if math.isfinite(self.effort_cmd) else 0.0
             if stroke is None:
                 if first:
