@@ -9,8 +9,9 @@ Lifecycle (each step logged): ``connect()`` opens CAN and cameras, ``enable()`` 
 in CAN/MOVE J mode, ``home()`` moves to ``home_qpos`` with the gripper open (``reset()`` then takes
 the cameras' no-contact noise capture that sets their noise thresholds), ``close()`` leaves the
 robot in the safe state: no further motion commands (the arm holds its last target, motors stay
-enabled so it does not fall), the gripper holds its current opening at the last commanded effort (not
-raised, not lowered), then the CAN link and camera threads are stopped. ``with PiperEnv(...) as env:``
+enabled so it does not fall), the gripper keeps its last commanded opening but never wider than the
+last measured one, at the last commanded effort (not raised, not lowered), then the CAN link and
+camera threads are stopped. ``with PiperEnv(...) as env:``
 guarantees ``close()`` even after an exception.
 
 A :class:`~tactilereflex_gym.hardware.watchdog.SafetySupervisor` thread watches CAN feedback age,

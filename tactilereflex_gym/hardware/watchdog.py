@@ -1,10 +1,11 @@
-"""Fail-safe watchdog: stale or faulty CAN feedback and dead, frozen or garbage tactile cameras.
+"""Fail-safe watchdog: stale, frozen, implausible or faulty CAN feedback and dead, frozen, garbage or
+noisy tactile cameras.
 
 :class:`Watchdog` is the pure decision (health snapshot -> first fault or None); every comparison is
 written so that NaN counts as a fault. :class:`SafetySupervisor` runs it in a background thread at
-``poll_hz`` so that a fault is caught within ``stale_s + 1/poll_hz`` even while the control loop
-sleeps, and immediately puts the link into safe hold (no more motion, gripper held where it is,
-effort not raised).
+``poll_hz`` so that a fault is caught within its limit + ``1/poll_hz`` even while the control loop
+sleeps, and immediately puts the link into safe hold (no more motion, the gripper never opened
+wider, effort not raised).
 """
 
 from __future__ import annotations
@@ -43,7 +44,9 @@ FAULT_INVALID_ACTION = "invalid_action"
 
 @dataclass(frozen=True)
 class WatchdogConfig:
-    """Limits of the watchdog (seconds, grey levels); defaults meet the 150 ms detection target."""
+    """Limits of the watchdog (seconds, grey levels). With these defaults every fault of the campaign
+    ``benchmarks/bench_real_faults.py`` is detected within 150 ms on the simulated Piper (its table
+    is in docs/real_robot.md); a still arm with frozen feedback is not detectable."""
 
     stale_s: float = 0.100
     """Joint/gripper feedback older than this is a dead link."""

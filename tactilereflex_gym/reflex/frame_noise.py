@@ -62,6 +62,8 @@ def noise_threshold(camera_level: float) -> float:
 def noisy_rows(frame: np.ndarray, threshold: float) -> int:
     """How many sampled rows have more than half of their differences above ``threshold``."""
     d = _row_differences(frame)
+    if not threshold < math.inf:
+        return 0 if threshold == math.inf else d.shape[0]  # no limit yet; a NaN limit fails closed
     # for uint8 input OpenCV compares against floor(threshold), the same as "> threshold" for integers
     _, over = cv2.threshold(d, threshold, 1, cv2.THRESH_BINARY)
     return int(np.count_nonzero(over.sum(axis=1, dtype=np.int32) * 2 > d.shape[1]))
