@@ -94,7 +94,7 @@ def test_commands_refused_when_latched(node_link):
     assert wait_until(lambda: abs(link.feedback().stroke - squeezed) < 1e-4, 2.0)  # stalled, feedback caught up
     n = node.snapshot().n_gripper_cmds
     stroke, effort = link.safe_hold("test")
-    assert effort == 2000 and stroke == pytest.approx(squeezed, abs=1e-4)  # held where it is, effort kept
+    assert effort == 2000 and stroke == 0.0  # the last command: narrower than measured, effort kept
     with pytest.raises(RuntimeError, match="latched in safe hold"):
         link.send_gripper(0.0, 5000)
     with pytest.raises(RuntimeError, match="latched in safe hold"):
@@ -117,6 +117,7 @@ def test_safe_hold_uses_the_last_good_gripper_frame_not_the_sdk_default(node_lin
     real = link.feedback()
     monkeypatch.setattr(link, "feedback", lambda: Feedback(q=real.q, stroke=0.0, effort=0.0, gripper_status=0,
                                                            ages=real.ages))
+    link.stroke_cmd = 0.06  # as if an opening had just been asked for: the hold is the measured opening
     stroke, effort = link.safe_hold("gripper frames malformed")
     assert stroke == pytest.approx(squeezed, abs=2e-4) and effort == 2000
 
@@ -132,3 +133,67 @@ def test_safe_hold_without_any_gripper_knowledge_commands_nothing(node_link):
     assert np.isnan(stroke)
     time.sleep(0.1)
     assert node.snapshot().n_gripper_cmds == n  # nothing sent: no invented opening to squeeze to
+
+
+def test_gripper_frames_outside_the_stroke_are_kept_from_sdk_and_hold(node_link):
+    node, link = node_link
+    link.connect()
+    link.enable()
+    link.send_gripper(0.0, 2000)
+    squeezed = 0.04 - 2000 * node.gripper_compliance
+    assert wait_until(lambda: abs(link.feedback().stroke - squeezed) < 1e-4, 2.0)
+    assert link.health().gripper_implausible_age == float("inf")
+    node.inject(gripper_stroke=0.1)
+    assert wait_until(lambda: link.health().gripper_implausible_age < 0.05, 1.0)
+    h = link.health()
+    assert h.gripper_implausible_mm == pytest.approx(100.0)
+    assert link.feedback().stroke == pytest.approx(squeezed, abs=1e-4)  # the SDK never parsed 100 mm
+    link.stroke_cmd = 0.06  # as if an opening had just been asked for: the hold is the measured opening
+    stroke, effort = link.safe_hold("test")
+    assert stroke == pytest.approx(squeezed, abs=1e-4) and effort == 2000
+
+
+def test_safe_hold_never_commands_outside_the_stroke(node_link):
+    # a reading inside the plausibility margin (a zero offset) is a position, but the hold sends it
+    # clipped to the physical 0-70 mm stroke
+    node, link = node_link
+    link.connect()
+    link.enable()
+    for reading, expected in ((0.072, 0.07), (-0.002, 0.0)):
+        link.clear_latch()
+        node.inject(gripper_stroke=reading)
+        assert wait_until(lambda r=reading: link._last_good_stroke() == pytest.approx(r), 1.0)
+        assert link.health().gripper_implausible_age == float("inf")  # within the margin: a position
+        stroke, _ = link.safe_hold("test")
+        assert stroke == expected
+        assert wait_until(lambda e=expected: node.snapshot().last_gripper_cmd_raw[0] == round(e * 1e6), 1.0)
+
+
+@pytest.mark.parametrize("joint", range(1, 7))
+def test_arm_status_error_code_decoded_as_piper_sdk_decodes_it(joint):
+    import can
+    from piper_sdk.piper_msgs.msg_v2.arm_messages import PiperMessage
+    from piper_sdk.protocol.protocol_v2.piper_protocol_v2 import C_PiperParserV2
+
+    err = (1 << (P.ERR_CODE_COMM_SHIFT + joint - 1)) | (1 << (P.ERR_CODE_LIMIT_SHIFT + 6 - joint))
+    data = P.pack_status(0x01, 0x00, 0x01, 0, err)
+    msg = PiperMessage()
+    C_PiperParserV2().DecodeMessage(can.Message(arbitration_id=P.ID_ARM_STATUS, data=data), msg)
+    sdk = msg.arm_status_msgs.err_status
+    sdk_comm = tuple(j for j in range(1, 7) if getattr(sdk, f"communication_status_joint_{j}"))
+    sdk_limit = tuple(j for j in range(1, 7) if getattr(sdk, f"joint_{j}_angle_limit"))
+    assert P.arm_error_joints(P.unpack_status(data)[6]) == (sdk_limit, sdk_comm) == ((7 - joint,), (joint,))
+    # the angle-limit bits are byte 6, the communication bits byte 7 of the frame
+    assert data[6] == 1 << (6 - joint) and data[7] == 1 << (joint - 1)
+
+
+def test_driver_stall_bit_is_piper_sdks_stall_status():
+    import can
+    from piper_sdk.piper_msgs.msg_v2.arm_messages import PiperMessage
+    from piper_sdk.protocol.protocol_v2.piper_protocol_v2 import C_PiperParserV2
+
+    msg = PiperMessage()
+    data = P.pack_driver_low((1 << P.BIT_ENABLED) | (1 << P.BIT_DRIVER_STALL))
+    C_PiperParserV2().DecodeMessage(can.Message(arbitration_id=P.ID_DRIVER_LOW[0], data=data), msg)
+    status = msg.arm_low_spd_feedback_1.foc_status
+    assert status.stall_status and status.driver_enable_status and not status.driver_error_status

@@ -1,5 +1,5 @@
-"""Every fault is detected within 150 ms (frozen CAN values: within frozen_feedback_s + 50 ms) and
-leads to the documented safe state: no more motion, gripper held where it is, effort not raised."""
+"""Every fault is detected within 150 ms (frozen CAN values too, while a move is pending) and leads
+to the documented safe state: no more motion, gripper held where it is, effort not raised."""
 
 import os
 import time
@@ -37,6 +37,16 @@ def test_watchdog_logic_fails_closed_on_nan():
     f = w.check_link(_healthy(driver_status=(64, 64, 64 | 4, 64, 64, 64)), 0.0)
     assert f.code == "driver_error" and "joint 3" in f.detail and "overcurrent" in f.detail
     assert w.check_link(_healthy(arm_status=1), 0.0).code == "arm_status"
+    f = w.check_link(_healthy(driver_status=(64, 64 | 128, 64, 64, 64, 64)), 0.0)
+    assert f.code == "driver_stall" and "joint 2" in f.detail
+    f = w.check_link(_healthy(arm_error_code=(1 << 2) | (1 << 5)), 0.0)
+    assert f.code == "joint_comm_error" and "joint(s) 3, 6" in f.detail and "0x0024" in f.detail
+    f = w.check_link(_healthy(arm_error_code=1 << 12), 0.0)
+    assert f.code == "joint_angle_limit" and "joint(s) 5" in f.detail
+    f = w.check_link(_healthy(gripper_implausible_age=0.0, gripper_implausible_mm=100.0), 0.0)
+    assert f.code == "gripper_implausible" and "100.0 mm" in f.detail
+    nan_age = w.check_link(_healthy(gripper_implausible_age=float("nan")), 0.0)
+    assert nan_age.code == "gripper_implausible"
     assert w.check_link(_healthy(gripper_enabled=False), 0.0).code == "gripper_disabled"
     nan_frame = FrameHealth("left", float("nan"), 0.0, None)
     assert w.check_frames([nan_frame], 0.0).code == "camera_stopped"
@@ -110,6 +120,10 @@ LINK_FAULTS = [
     ("gripper_error_bit", dict(gripper_status_bits=1 << P.BIT_DRIVER_ERROR), "gripper_error"),
     ("gripper_overtemperature", dict(gripper_status_bits=1 << P.BIT_MOTOR_OVERTEMP), "gripper_error"),
     ("driver_error_bit", dict(driver_status_bits=1 << P.BIT_DRIVER_ERROR), "driver_error"),
+    ("driver_stall_bit", dict(driver_status_bits=1 << P.BIT_DRIVER_STALL), "driver_stall"),
+    ("joint3_comm_fault_0x2a1", dict(arm_error_code=1 << (P.ERR_CODE_COMM_SHIFT + 2)), "joint_comm_error"),
+    ("joint2_angle_limit_0x2a1", dict(arm_error_code=1 << (P.ERR_CODE_LIMIT_SHIFT + 1)), "joint_angle_limit"),
+    ("estop_arm_status", dict(arm_status=1), "arm_status"),
 ]
 
 
@@ -117,7 +131,7 @@ LINK_FAULTS = [
 def test_link_faults_detected_in_time_and_safe(no_leaks, name, fault, code):
     with simulated_env(watchdog=CAN_UNDER_TEST) as (env, node, scene):
         act = _grasp(env, node)
-        effort_before = node.snapshot().effort_cmd
+        effort_before, fingers = node.snapshot().effort_cmd, node.snapshot().stroke
         n_joint = node.snapshot().n_joint_cmds
         env.supervisor.max_poll_gap = 0.0
         t_inj = time.monotonic()
@@ -135,7 +149,8 @@ def test_link_faults_detected_in_time_and_safe(no_leaks, name, fault, code):
         s = node.snapshot()
         assert s.n_joint_cmds == n_joint, "a joint command went out after the fault"
         assert s.effort_cmd == effort_before, "the safe hold changed the effort"
-        assert s.stroke_target == pytest.approx(s.stroke, abs=2e-3), "the gripper was not held where it is"
+        assert s.stroke_target <= fingers + 1e-4, "the safe hold commanded a wider opening"
+        assert s.stroke == pytest.approx(fingers, abs=1e-3), "the fingers moved after the fault"
         if "malformed" in name:
             assert env.link.health().malformed_frames > 0
 
@@ -161,7 +176,6 @@ def test_frozen_can_values_detected(no_leaks):
             env.reset()
         except RuntimeError as exc:
             _overloaded(str(exc))
-        limit = env.watchdog_config.frozen_feedback_s
         env.supervisor.max_poll_gap = 0.0
         node.inject(frozen=True)
         t_inj = time.monotonic()
@@ -172,7 +186,53 @@ def test_frozen_can_values_detected(no_leaks):
             env.step(act)
         f = env.supervisor.fault
         assert f is not None and f.code == "can_frozen", f
-        _assert_in_time(env, f, t_inj, limit + 0.05, "frozen CAN values")
+        _assert_in_time(env, f, t_inj, DETECT_S, "frozen CAN values")
+
+
+def test_frozen_feedback_default_limit_meets_the_detection_target():
+    w = Watchdog()
+    pending = dict(tracking_error_q=0.05, values_unchanged_s=10.0)
+    assert w.check_link(_healthy(**pending), 0.0) is None
+    assert w.check_link(_healthy(**pending), 0.11).code == "can_frozen"
+    w.reset()
+    opening = dict(tracking_error_stroke=0.01, gripper_stalled=False, values_unchanged_s=10.0)
+    assert w.check_link(_healthy(**opening), 0.0) is None
+    assert w.check_link(_healthy(**opening), 0.11).code == "can_frozen"
+
+
+def test_frozen_feedback_detected_while_only_the_gripper_moves(no_leaks):
+    with simulated_env(watchdog=WatchdogConfig(camera_stale_s=1.0, camera_frozen_s=1.0, stale_s=1.0)) as (
+            env, node, scene):
+        try:
+            env.reset()
+        except RuntimeError as exc:
+            _overloaded(str(exc))
+        env.supervisor.max_poll_gap = 0.0
+        act = np.concatenate([env.home_qpos, [0.0, 1500.0]]).astype(np.float32)  # close, arm still
+        node.inject(frozen=True)
+        t_inj = time.monotonic()
+        while env.supervisor.fault is None and time.monotonic() - t_inj < 1.0:
+            env.step(act)
+        f = env.supervisor.fault
+        fingers = node.snapshot().stroke
+        assert f is not None and f.code == "can_frozen", f
+        _assert_in_time(env, f, t_inj, DETECT_S, "frozen CAN values, gripper closing")
+        # the last measured opening is stale (wider than the closing fingers): holding it would open them
+        after = _track(node, 0.3)
+        assert after["fingers"][1] <= fingers + 5e-4 and after["max_effort"] <= 1500
+
+
+def test_frozen_feedback_of_a_still_arm_is_not_detectable(no_leaks):
+    """Documented limitation: with nothing commanded to move, frozen values look like a healthy
+    still arm (this test fails if the watchdog starts guessing)."""
+    with simulated_env(watchdog=WatchdogConfig(camera_stale_s=1.0, camera_frozen_s=1.0, stale_s=1.0)) as (
+            env, node, scene):
+        act = _grasp(env, node)
+        node.inject(frozen=True)
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < 0.5:
+            env.step(act)
+        assert env.supervisor.fault is None
 
 
 CAMERA_FAULTS = [
@@ -181,6 +241,8 @@ CAMERA_FAULTS = [
     ("black", dict(garbage="black"), "camera_garbage"),
     ("saturated", dict(garbage="saturated"), "camera_garbage"),
     ("wrong_size", dict(garbage="size"), "camera_garbage"),
+    ("noise", dict(garbage="noise"), "camera_noise"),
+    ("torn", dict(garbage="torn"), "camera_noise"),
 ]
 
 
@@ -188,7 +250,7 @@ CAMERA_FAULTS = [
 def test_camera_faults_detected_in_time_and_safe(no_leaks, name, fault, code):
     with simulated_env(watchdog=CAMERA_UNDER_TEST) as (env, node, scene):
         act = _grasp(env, node)
-        effort_before = node.snapshot().effort_cmd
+        effort_before, fingers = node.snapshot().effort_cmd, node.snapshot().stroke
         env.supervisor.max_poll_gap = 0.0
         t_inj = time.monotonic()
         env.cameras.right.inject_fault(**fault)
@@ -203,7 +265,7 @@ def test_camera_faults_detected_in_time_and_safe(no_leaks, name, fault, code):
         assert _settled(env, node), "the safe-hold command did not reach the node"
         s = node.snapshot()
         assert s.effort_cmd == effort_before
-        assert s.stroke_target == pytest.approx(s.stroke, abs=2e-3)
+        assert s.stroke_target <= fingers + 1e-4 and s.stroke == pytest.approx(fingers, abs=1e-3)
 
 
 def test_strict_mode_raises_naming_the_fault(no_leaks):
@@ -227,3 +289,84 @@ def test_reset_recovers_once_the_fault_is_gone(no_leaks):
         obs, info = env.reset()
         assert info["fault"] is None and env.link.latched is None
         assert obs["gripper"][0] == pytest.approx(0.07, abs=1e-3)
+
+
+def _track(node, window_s: float) -> dict:
+    """Widest commanded opening, largest commanded effort and the finger travel seen by the node over
+    ``window_s`` (sampled every 2 ms)."""
+    stroke_t, effort, fingers = [], [], []
+    deadline = time.monotonic() + window_s
+    while time.monotonic() < deadline:
+        s = node.snapshot()
+        stroke_t.append(s.stroke_target)
+        effort.append(s.effort_cmd)
+        fingers.append(s.stroke)
+        time.sleep(0.002)
+    return dict(widest_cmd=max(stroke_t), max_effort=max(effort), fingers=(min(fingers), max(fingers)))
+
+
+@pytest.mark.parametrize("reading", [0.100, -0.020], ids=["100mm", "minus20mm"])
+def test_gripper_reading_outside_the_stroke_is_a_fault_and_the_hold_keeps_the_object(no_leaks, reading):
+    """Issue 16: the gripper reports an opening the fingers cannot be at, then the feedback goes
+    silent and the env is closed: the hold and close() keep the last plausible opening and effort."""
+    from tactilereflex_gym.hardware.watchdog import FAULT_GRIPPER_IMPLAUSIBLE
+
+    with simulated_env(watchdog=CAN_UNDER_TEST) as (env, node, scene):
+        _grasp(env, node)
+        before = node.snapshot()
+        held = env.link.feedback().stroke
+        env.supervisor.max_poll_gap = 0.0
+        t_inj = time.monotonic()
+        node.inject(gripper_stroke=reading)
+        assert wait_until(lambda: env.supervisor.fault is not None, 1.0), "no fault for an opening outside the stroke"
+        f = env.supervisor.fault
+        assert f.code == FAULT_GRIPPER_IMPLAUSIBLE, f.reason
+        assert f"{reading * 1000:.1f} mm" in f.detail
+        _assert_in_time(env, f, t_inj, DETECT_S, "gripper reading outside the stroke")
+        after_fault = _track(node, 0.3)
+        node.inject(silent=True)
+        after_silence = _track(node, 0.2)
+        env.close()
+        after_close = _track(node, 0.1)
+        for what, t in (("fault", after_fault), ("silence", after_silence), ("close", after_close)):
+            assert t["widest_cmd"] <= held + 1e-4, f"after the {what} the hold opened to {t['widest_cmd']} m"
+            assert t["max_effort"] <= before.effort_cmd, f"after the {what} the effort went up"
+            assert t["fingers"][1] <= before.stroke + 1e-3, f"after the {what} the fingers opened"
+            assert t["fingers"][0] >= before.stroke - 1e-3, f"after the {what} the fingers closed further"
+
+
+def test_torn_frames_behind_the_reflex_never_raise_the_effort(no_leaks):
+    """Issue 16: torn frames (a tenth of the rows random bytes) reach the reflex wrapper during a
+    hold; the camera watchdog holds the gripper and the reflex never asks for more effort."""
+    from tactilereflex_gym.hardware.watchdog import FAULT_CAMERA_NOISE
+    from wrappers import TactileReflexWrapper
+
+    with simulated_env(watchdog=CAMERA_UNDER_TEST) as (env, node, scene):
+        wrapped = TactileReflexWrapper(env, params="soft")
+        try:
+            try:
+                wrapped.reset()
+            except RuntimeError as exc:
+                _overloaded(str(exc))
+            act = np.concatenate([env.home_qpos, [0.0, 1200.0]]).astype(np.float32)
+            for _ in range(40):
+                _, _, terminated, _, info = wrapped.step(act)
+                if terminated:
+                    _overloaded(info["reason"])
+                if info["reflex"]["state"] == "HOLDING" and node.snapshot().stalled:
+                    break
+            assert info["reflex"]["state"] == "HOLDING"
+            effort_before = max(node.snapshot().effort_cmd, info["reflex"]["sent_cmd"][1])
+            env.cameras.right.inject_fault(garbage="torn")
+            sent = []
+            for _ in range(6):
+                _, _, terminated, _, info = wrapped.step(act)
+                sent.append(info["reflex"]["sent_cmd"][1])
+                if terminated:
+                    break
+            assert terminated and info["fault"]["code"] == FAULT_CAMERA_NOISE, info["reason"]
+            assert max(sent) <= effort_before
+            assert _settled(env, node)
+            assert node.snapshot().effort_cmd <= effort_before
+        finally:
+            wrapped.close()

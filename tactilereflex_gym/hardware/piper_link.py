@@ -9,7 +9,10 @@ the same methods. Facts that shape it (see DESIGN.md, "Piper over CAN"):
 * ``isOk()`` is useless on virtual buses, so liveness is the age of the last well-formed joint and
   gripper feedback frame, stamped with ``time.monotonic()`` by a tap on the SDK's receive callback;
 * the SDK raises on float or out-of-range effort and silently drops out-of-range feedback, so all
-  values go through :mod:`tactilereflex_gym.hardware.units`.
+  values go through :mod:`tactilereflex_gym.hardware.units`;
+* a gripper frame whose opening lies outside the physical stroke (``protocol.stroke_plausible``) is
+  dropped like a malformed one and reported in :class:`LinkHealth`: the safe hold must never send
+  an opening the fingers cannot be at (100 mm would open a holding gripper, -20 mm close it fully).
 """
 
 from __future__ import annotations
@@ -75,6 +78,12 @@ class LinkHealth:
     arm_status: int
     gripper_enabled: bool
     malformed_frames: int
+    gripper_implausible_age: float = math.inf
+    """Seconds since the last gripper frame whose opening was outside the stroke (inf: never)."""
+    gripper_implausible_mm: float = math.nan
+    """That frame's opening (mm)."""
+    arm_error_code: int = 0
+    """Error code of the arm status frame 0x2A1 (bytes 6-7; see ``protocol.arm_error_joints``)."""
 
 
 @dataclass
@@ -110,6 +119,8 @@ class PiperLink:
         self._last_data: dict[int, bytes] = {}
         self._last_change = time.monotonic()
         self._malformed = 0
+        self._implausible_t = -math.inf
+        self._implausible_counts = 0
         self._latched: str | None = None
         self.q_cmd: np.ndarray | None = None
         self.stroke_cmd: float | None = None
@@ -169,7 +180,7 @@ class PiperLink:
         # connect() saw a gripper frame, but the SDK may not have parsed it yet (its default is 0 =
         # closed): the opening comes from the link's own copy of that frame
         opening = self._last_good_stroke()
-        opening = self.feedback().stroke if opening is None else opening
+        opening = _in_stroke(self.feedback().stroke if opening is None else opening)
         log.info("enabling Piper on %s", self.channel)
         deadline = time.monotonic() + timeout
         while True:
@@ -244,8 +255,9 @@ class PiperLink:
     def safe_hold(self, reason: str, fault: bool = True) -> tuple[float, float]:
         """Latch: refuse further motion, hold the gripper where it is without raising effort.
 
-        Joint targets are not re-sent (the arm stays at its last target). The gripper is told to
-        hold the last measured opening at the last commanded effort: never more squeeze, and not less
+        Joint targets are not re-sent (the arm stays at its last target). The gripper keeps its last
+        commanded opening but never wider than the last plausible measured one (clipped to the
+        0-70 mm stroke), at the last commanded effort: never more squeeze, never wider, and not less
         either (a held object must not drop because a camera failed). Returns the (stroke, effort)
         sent. Safe to call repeatedly and from any thread.
         """
@@ -254,10 +266,14 @@ class PiperLink:
             self._latched = self._latched or reason
             # the opening from the last plausible gripper frame this link accepted, not the SDK's
             # parsed state: that can still be a default 0 (= fully closed) when the gripper frames
-            # stop or go bad early; with neither a measurement nor a command the gripper is left alone
-            stroke = self._last_good_stroke()
-            if stroke is None and self.stroke_cmd is not None and math.isfinite(self.stroke_cmd):
-                stroke = self.stroke_cmd
+            # stop or go bad early. The measurement may be stale (frozen or silent feedback while
+            # the fingers close): the last command, when narrower, is where they are going anyway, and
+            # re-sending the measured opening would open them again, maybe off a just-grasped
+            # object. With neither a measurement nor a command the gripper is left alone.
+            measured = self._last_good_stroke()
+            commanded = self.stroke_cmd if self.stroke_cmd is not None and math.isfinite(self.stroke_cmd) else None
+            known = [v for v in (measured, commanded) if v is not None]
+            stroke = _in_stroke(min(known)) if known else None
             effort = max(self.effort_cmd, 0.0) if math.isfinite(self.effort_cmd) else 0.0
             if stroke is None:
                 if first:
@@ -310,6 +326,9 @@ class PiperLink:
             tracking_error_q=err_q, tracking_error_stroke=err_s, gripper_stalled=stalled,
             gripper_status=fb.gripper_status, driver_status=driver, arm_status=self._raw_byte(P.ID_ARM_STATUS, 1),
             gripper_enabled=bool(fb.gripper_status & (1 << P.BIT_ENABLED)), malformed_frames=self._malformed,
+            gripper_implausible_age=now - self._implausible_t,
+            gripper_implausible_mm=self._implausible_counts / 1000.0,
+            arm_error_code=self._arm_error_code(),
         )
 
     # ------------------------------------------------------------------ internals
@@ -324,6 +343,10 @@ class PiperLink:
     def _last_good_stroke(self) -> float | None:
         data = self._last_data.get(P.ID_GRIPPER_FEEDBACK)
         return stroke_from_sdk(P.unpack_gripper_feedback(data)[0]) if data is not None else None
+
+    def _arm_error_code(self) -> int:
+        data = self._last_data.get(P.ID_ARM_STATUS)
+        return P.unpack_status(data)[6] if data is not None else 0
 
     def _raw_byte(self, arb: int, index: int) -> int:
         data = self._last_data.get(arb)
@@ -341,6 +364,13 @@ class PiperLink:
                 self._malformed += 1
                 return  # neither the SDK nor the liveness clock sees a malformed frame
             now = time.monotonic()
+            if arb == P.ID_GRIPPER_FEEDBACK:
+                counts = P.unpack_gripper_feedback(data)[0]
+                if not P.stroke_plausible(counts):
+                    # not where the fingers can be: kept from the SDK, the liveness clock and the
+                    # safe hold's last measured opening, and reported to the watchdog
+                    self._implausible_t, self._implausible_counts = now, counts
+                    return
             if arb in P.LIVENESS_IDS and self._last_data.get(arb) != data:
                 self._last_change = now
             self._last_seen[arb] = now
@@ -352,10 +382,15 @@ class PiperLink:
 def _plausible(arb: int, data: bytes) -> bool:
     # the SDK's own abnormal-data filter limits (it drops such frames silently)
     if arb in P.ID_JOINT_FEEDBACK:
-        return all(abs(v) <= 3_000_000 for v in P.unpack_pair(data))
+        return all(abs(v) <= P.SDK_JOINT_LIMIT for v in P.unpack_pair(data))
     if arb == P.ID_GRIPPER_FEEDBACK:
-        return abs(P.unpack_gripper_feedback(data)[0]) <= 150_000
+        return abs(P.unpack_gripper_feedback(data)[0]) <= P.SDK_STROKE_LIMIT
     return True
+
+
+def _in_stroke(stroke: float) -> float:
+    """An opening (m) clipped to the gripper's physical stroke."""
+    return min(max(float(stroke), 0.0), stroke_from_sdk(P.GRIPPER_STROKE_MAX))
 
 
 def _drop_singleton(sdk, channel: str) -> None:

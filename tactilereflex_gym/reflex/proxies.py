@@ -19,6 +19,7 @@ import cv2
 import numpy as np
 
 from tactilereflex_gym.reflex.flow import make_backend
+from tactilereflex_gym.reflex.frame_noise import noise_threshold, noisy_rows, row_noise_level
 from tactilereflex_gym.reflex.frames import ERR_REF_MISMATCH, check_pair
 from tactilereflex_gym.reflex.params import RESOLUTION_NOTE, ReflexParams
 
@@ -40,6 +41,21 @@ _GRID = 8
 _MIN_SPREAD = 2.0
 # fewest background grid samples for a brightness-offset estimate
 _MIN_BACKGROUND = 25
+
+
+def _ema(prev: float | None, raw: float, alpha: float) -> float | None:
+    """One EMA step. A non-finite ``raw`` leaves the EMA as it was: that cycle's reading is
+    invalid, and one NaN must not stay in the average for the rest of the grasp."""
+    if not math.isfinite(raw):
+        return prev
+    return raw if prev is None else alpha * raw + (1 - alpha) * prev
+
+
+def _max_or_nan(a: float, b: float) -> float:
+    """max(a, b), NaN when either is NaN (Python's max silently drops a NaN in second position)."""
+    if math.isnan(a) or math.isnan(b):
+        return math.nan
+    return max(a, b)
 
 
 def _roughness(frame: np.ndarray) -> float:
@@ -66,7 +82,9 @@ class SensorReading:
     fn_ema: float
     sy_ema: float
     valid: bool = True
-    """False when the frame is implausible (uniform image, support over max_support_fraction)."""
+    """False when the frame is implausible (uniform image, rough or noisy rows (see
+    :mod:`~tactilereflex_gym.reflex.frame_noise`), support over max_support_fraction) or a proxy
+    is not finite."""
     brightness_offset: float = 0.0
     """Global grey-level offset of I - I_ref that was cancelled."""
 
@@ -125,6 +143,7 @@ class SensorPipeline:
         self.ref_f: np.ndarray | None = None
         self.ref_u8: np.ndarray | None = None
         self.ref_rough = 1.0
+        self.noise_limit = math.inf
         self.reset()
 
     def reset(self) -> None:
@@ -138,6 +157,8 @@ class SensorPipeline:
         self.ref_f = frame.astype(np.float32)
         self.ref_u8 = frame.copy()
         self.ref_rough = max(_roughness(frame), 1.0)
+        # the reference is a no-contact frame: its row noise level is this camera's own
+        self.noise_limit = noise_threshold(row_noise_level(frame))
 
     def refresh_reference(self, frame: np.ndarray) -> None:
         assert self.ref_f is not None
@@ -149,7 +170,8 @@ class SensorPipeline:
         assert self.ref_u8 is not None
         grid = frame[::_GRID, ::_GRID]
         lo, hi = np.percentile(grid, (2, 98))
-        plausible = bool(hi - lo >= _MIN_SPREAD) and _roughness(frame) <= self.p.max_roughness_ratio * self.ref_rough
+        plausible = (bool(hi - lo >= _MIN_SPREAD) and _roughness(frame) <= self.p.max_roughness_ratio * self.ref_rough
+                     and noisy_rows(frame, self.noise_limit) == 0)
         if not self.p.brightness_compensation:
             return cv2.absdiff(frame, self.ref_u8), 0.0, plausible
         # the global shift is the median of I - I_ref over the grid pixels that were not in
@@ -183,10 +205,10 @@ class SensorPipeline:
         sy_raw = 0.0
         if in_contact and self.prev is not None:
             sy_raw = float(self.backend.shear(self.prev, frame, mask))
-        valid = plausible and support <= p.max_support_fraction * h * w and math.isfinite(sy_raw)
-        a = p.alpha
-        self.fn_ema = fn_raw if self.fn_ema is None else a * fn_raw + (1 - a) * self.fn_ema
-        self.sy_ema = sy_raw if self.sy_ema is None else a * sy_raw + (1 - a) * self.sy_ema
+        valid = (plausible and support <= p.max_support_fraction * h * w and math.isfinite(sy_raw)
+                 and math.isfinite(fn_raw))
+        self.fn_ema = _ema(self.fn_ema, fn_raw, p.alpha)
+        self.sy_ema = _ema(self.sy_ema, sy_raw, p.alpha)
         self.prev = frame
         # grown by the opening kernel so the contact's faint rim stays out of the background sample
         self.prev_mask = cv2.dilate(mask, self.kernel) if p.brightness_compensation else None
@@ -196,8 +218,8 @@ class SensorPipeline:
             sy_raw=sy_raw,
             support=support,
             in_contact=in_contact,
-            fn_ema=self.fn_ema,
-            sy_ema=self.sy_ema,
+            fn_ema=math.nan if self.fn_ema is None else self.fn_ema,
+            sy_ema=math.nan if self.sy_ema is None else self.sy_ema,
             valid=valid,
             brightness_offset=offset,
         )
@@ -284,8 +306,8 @@ class TactileProxies:
         return ProxyReading(
             left=rl,
             right=rr,
-            fn_ema_max=max(rl.fn_ema, rr.fn_ema),
-            sy_ema_max=max(rl.sy_ema, rr.sy_ema),
+            fn_ema_max=_max_or_nan(rl.fn_ema, rr.fn_ema),
+            sy_ema_max=_max_or_nan(rl.sy_ema, rr.sy_ema),
             cop_y_mean=cop_y_mean,
             dual_contact=dual,
         )
