@@ -32,10 +32,10 @@ import can
 import numpy as np
 
 from tactilereflex_gym.hardware import protocol as P
-from tactilereflex_gym.hardware.grasp_scene import wait_until
-from tactilereflex_gym.hardware.testing import simulated_env
 from tactilereflex_gym.hardware.units import stroke_to_sdk
 from tactilereflex_gym.hardware.watchdog import WatchdogConfig
+from tactilereflex_gym.testing.grasp_scene import wait_until
+from tactilereflex_gym.testing.piper_fixtures import simulated_env
 
 EFFORT = 1500.0
 DETECT_S = 0.150
@@ -183,7 +183,7 @@ def one(sc: Scenario) -> Run:
         env.link.safe_hold = traced_hold
         stepper = env
         if sc.wrapper:
-            from wrappers import TactileReflexWrapper
+            from tactilereflex_gym.wrappers import TactileReflexWrapper
 
             stepper = TactileReflexWrapper(env, params="soft")
         fingers = None

@@ -339,7 +339,7 @@ def test_torn_frames_behind_the_reflex_never_raise_the_effort(no_leaks):
     """Issue 16: torn frames (a tenth of the rows random bytes) reach the reflex wrapper during a
     hold; the camera watchdog holds the gripper and the reflex never asks for more effort."""
     from tactilereflex_gym.hardware.watchdog import FAULT_CAMERA_NOISE
-    from wrappers import TactileReflexWrapper
+    from tactilereflex_gym.wrappers import TactileReflexWrapper
 
     with simulated_env(watchdog=CAMERA_UNDER_TEST) as (env, node, scene):
         wrapped = TactileReflexWrapper(env, params="soft")
