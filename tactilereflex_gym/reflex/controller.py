@@ -98,6 +98,29 @@ def _finite(*values: float | None) -> bool:
     return all(v is None or math.isfinite(v) for v in values)
 
 
+def reading_fault(reading: ProxyReading | None) -> str | None:
+    """Why the controller must not act on ``reading`` (a ``FAULT_*`` text), or None when it may.
+
+    Raises ``TypeError`` for anything that is neither a ``ProxyReading`` nor None.
+    """
+    if reading is None:
+        return FAULT_NO_READING
+    if not isinstance(reading, ProxyReading):
+        raise TypeError(ERR_READING_TYPE.format(kind=type(reading).__name__))
+    if not reading.valid:
+        return FAULT_INVALID_READING
+    lt, rt = reading.left, reading.right
+    if not _finite(lt.fn_raw, rt.fn_raw, lt.sy_raw, rt.sy_raw, reading.fn_ema_max, reading.sy_ema_max,
+                   reading.cop_y_mean, lt.fn_ema, rt.fn_ema):
+        return FAULT_NONFINITE
+    return None
+
+
+def slip_flags(reading: ProxyReading, theta_s: float) -> tuple[bool, bool]:
+    """Per-sensor slip (L, R) of eq. (8): raw S_y at or above ``theta_s`` on a sensor in contact."""
+    return tuple(bool(s.in_contact and s.sy_raw >= theta_s) for s in (reading.left, reading.right))
+
+
 class ReflexController:
     """Algorithm 1. ``channels`` is an ablation set name (A-D) or an iterable of channel names."""
 
@@ -142,20 +165,6 @@ class ReflexController:
             e_floor=self.e_floor,
         )
 
-    @staticmethod
-    def _fault_of(reading: ProxyReading | None) -> str | None:
-        if reading is None:
-            return FAULT_NO_READING
-        if not isinstance(reading, ProxyReading):
-            raise TypeError(ERR_READING_TYPE.format(kind=type(reading).__name__))
-        if not reading.valid:
-            return FAULT_INVALID_READING
-        lt, rt = reading.left, reading.right
-        if not _finite(lt.fn_raw, rt.fn_raw, lt.sy_raw, rt.sy_raw, reading.fn_ema_max, reading.sy_ema_max,
-                       reading.cop_y_mean, lt.fn_ema, rt.fn_ema):
-            return FAULT_NONFINITE
-        return None
-
     # ----------------------------------------------------------------- step
     def step(
         self,
@@ -166,7 +175,7 @@ class ReflexController:
     ) -> ReflexCommand:
         """One control cycle. ``grasp=False`` returns to IDLE (the caller passes its own command)."""
         p = self.params
-        fault = self._fault_of(reading)
+        fault = reading_fault(reading)
         if not grasp:
             self.reset()
             return self._cmd(reading=reading, fault=fault)
@@ -209,7 +218,6 @@ class ReflexController:
         if fault is not None:
             return self._cmd(reading=reading, fault=fault)
         assert reading is not None
-        lt, rt = reading.left, reading.right
         cy = reading.cop_y_mean
         dcy = None
         if cy is not None:
@@ -218,7 +226,7 @@ class ReflexController:
             else:
                 self.cop_ref = (1 - p.alpha_bg) * self.cop_ref + p.alpha_bg * cy
                 dcy = cy - self.cop_ref
-        slip = (lt.in_contact and lt.sy_raw >= p.theta_s, rt.in_contact and rt.sy_raw >= p.theta_s)
+        slip = slip_flags(reading, p.theta_s)
         e, pos = self.effort, self.position
         # R1 may have taken the effort below a nominal effort above e_init: only R2 raises it again
         floor = min(self.e_floor, e)
