@@ -48,9 +48,10 @@ def _ms(samples: list[float]) -> str:
 
 
 def _time_proxies(env: TactileReflexWrapper) -> list[float]:
-    """Time the wrapper's own TactileProxies.update calls (instance attribute shim, benchmark only)."""
+    """Time the supervisor's own TactileProxies.update calls (instance attribute shim, benchmark only)."""
     samples: list[float] = []
-    update = env._proxies.update
+    proxies = env.supervisor.proxies
+    update = proxies.update
 
     def timed(*args, **kwargs):
         t0 = time.perf_counter()
@@ -58,7 +59,7 @@ def _time_proxies(env: TactileReflexWrapper) -> list[float]:
         samples.append(time.perf_counter() - t0)
         return out
 
-    env._proxies.update = timed
+    proxies.update = timed
     return samples
 
 

@@ -9,11 +9,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from tactilereflex_gym.wrappers import TactileReflexWrapper
-from tactilereflex_gym.wrappers.reflex_wrapper import (
-    ERR_ACTION_SHAPE,
-    ERR_ARM_NOT_FINITE,
-    ERR_RESET_FRAMES,
+from tactilereflex_gym.reflex.faults import (
     FAULT_COMMAND,
     FAULT_FROZEN,
     FAULT_GARBAGE,
@@ -21,6 +17,8 @@ from tactilereflex_gym.wrappers.reflex_wrapper import (
     FAULT_MISMATCH,
     FAULT_MISSING,
 )
+from tactilereflex_gym.wrappers import TactileReflexWrapper
+from tactilereflex_gym.wrappers.reflex_wrapper import ERR_ACTION_SHAPE, ERR_ARM_NOT_FINITE, ERR_RESET_FRAMES
 from tactilereflex_gym.wrappers.synthetic_env import SyntheticGraspEnv
 
 FAULT_OF = {

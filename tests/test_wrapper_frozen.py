@@ -7,8 +7,8 @@ import re
 import numpy as np
 import pytest
 
+from tactilereflex_gym.reflex.hold import ERR_HOLD_S
 from tactilereflex_gym.wrappers import FrozenEffortWrapper, TactileReflexWrapper
-from tactilereflex_gym.wrappers.frozen_effort import ERR_HOLD_S
 from tactilereflex_gym.wrappers.synthetic_env import SyntheticGraspEnv
 
 

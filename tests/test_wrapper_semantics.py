@@ -10,8 +10,9 @@ import pytest
 
 from tactilereflex_gym.contract import ERR_NO_CONTRACT
 from tactilereflex_gym.reflex import ReflexParams
+from tactilereflex_gym.reflex.supervisor import ERR_MARGIN, ERR_STALE_LIMIT, SupervisorState
 from tactilereflex_gym.wrappers import TactileReflexWrapper
-from tactilereflex_gym.wrappers.reflex_wrapper import ERR_ACTION_SPACE, ERR_MARGIN, ERR_STALE_LIMIT, STATE_OFF
+from tactilereflex_gym.wrappers.reflex_wrapper import ERR_ACTION_SPACE
 from tactilereflex_gym.wrappers.synthetic_env import SyntheticGraspEnv
 
 
@@ -200,7 +201,7 @@ def test_pass_through_sends_the_policy_command_and_logs_proxies():
     env = TactileReflexWrapper(SyntheticGraspEnv(), params="soft", enabled=False)
     recs = run(env, grasp)
     for r, a in zip(recs, env.unwrapped.received_actions, strict=True):
-        assert r["state"] == STATE_OFF and not r["intervened"]
+        assert r["state"] == SupervisorState.OFF and not r["intervened"]
         assert (a[6], a[7]) == pytest.approx(r["policy_cmd"])
         assert r["fired"] == ()
     contact = [r for r in recs if r["proxies"]["dual_contact"]]

@@ -2,21 +2,23 @@
 
 The reflex closes and holds for ``hold_s``; the steady-state command (e_grasp, p_grasp) of that
 hold is then sent unchanged for the rest of the grasp. Proxies keep being computed and logged, and
-frames with contact-gated slip (eq. 7) are counted as FROZEN_SLIP.
+frames with contact-gated slip (eq. 7) are counted as FROZEN_SLIP. The behaviour is the grasp
+supervisor's :class:`~tactilereflex_gym.reflex.hold.FrozenHold` strategy; this class only configures
+the reflex wrapper with it.
 """
 
 from __future__ import annotations
 
-import math
+import functools
 from pathlib import Path
-from typing import Any
 
 import gymnasium
 
-from tactilereflex_gym.reflex import ReflexParams, ReflexState
-from tactilereflex_gym.wrappers.reflex_wrapper import STATE_FROZEN, TactileReflexWrapper
+from tactilereflex_gym.reflex import ReflexParams
+from tactilereflex_gym.reflex.hold import ERR_HOLD_S, FrozenHold
+from tactilereflex_gym.wrappers.reflex_wrapper import TactileReflexWrapper
 
-ERR_HOLD_S = "hold_s={value!r} must be a finite number of seconds > 0"
+__all__ = ["ERR_HOLD_S", "FrozenEffortWrapper"]
 
 
 class FrozenEffortWrapper(TactileReflexWrapper):
@@ -37,13 +39,6 @@ class FrozenEffortWrapper(TactileReflexWrapper):
         stale_limit: int | None = 3,
         control_hz: float | None = None,
     ) -> None:
-        if (
-            isinstance(hold_s, bool)
-            or not isinstance(hold_s, (int, float))
-            or not math.isfinite(hold_s)
-            or hold_s <= 0
-        ):
-            raise ValueError(ERR_HOLD_S.format(value=hold_s))
         # the first RecordConstructorArgs call wins: record this class's own arguments
         gymnasium.utils.RecordConstructorArgs.__init__(
             self,
@@ -62,44 +57,11 @@ class FrozenEffortWrapper(TactileReflexWrapper):
             intent_margin=intent_margin,
             stale_limit=stale_limit,
             control_hz=control_hz,
+            hold=functools.partial(FrozenHold.after, hold_s),
         )
         self.hold_s = float(hold_s)
-        self.hold_steps = max(1, int(round(self.hold_s * self.control_hz)))
 
-    def _clear_episode(self) -> None:
-        super()._clear_episode()
-        self._frozen: tuple[float, float] | None = None
-        self._held_steps = 0
-
-    def _cycle(self, reading: Any, measured: tuple[float, float], policy: tuple[float, float]):
-        if self._frozen is not None:
-            p_cmd, e_cmd = policy
-            if e_cmd <= 0 or p_cmd > self._frozen[0] + self.intent_margin:
-                self._leave_grasp()
-                self._controller.step(reading, measured[0], grasp=False)
-                return policy, ReflexState.IDLE.name, None
-            return self._frozen, STATE_FROZEN, None
-        sent, label, cmd = super()._cycle(reading, measured, policy)
-        if label == ReflexState.HOLDING.name:
-            self._held_steps += 1
-            if self._held_steps >= self.hold_steps:
-                self._frozen = (float(sent[0]), float(sent[1]))
-        else:
-            self._held_steps = 0
-        return sent, label, cmd
-
-    def _leave_grasp(self) -> None:
-        super()._leave_grasp()
-        self._frozen = None
-        self._held_steps = 0
-
-    def _state_label(self) -> str:
-        return STATE_FROZEN if self._frozen is not None else super()._state_label()
-
-    def _extra_record(self) -> dict[str, Any]:
-        frozen = self._frozen
-        return {
-            "frozen": frozen is not None,
-            "p_grasp": None if frozen is None else frozen[0],
-            "e_grasp": None if frozen is None else frozen[1],
-        }
+    @property
+    def hold_steps(self) -> int:
+        """Reflex HOLDING cycles before the freeze (``hold_s`` at the control rate, at least 1)."""
+        return self.supervisor.hold.hold_steps
