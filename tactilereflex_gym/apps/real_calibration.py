@@ -28,8 +28,9 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from tactilereflex_gym.reflex import ReflexParams
+from tactilereflex_gym.reflex import GraspSupervisor, ReflexParams
 from tactilereflex_gym.reflex.calibration import CalibrationRecording
+from tactilereflex_gym.reflex.supervisor import without_contact_stop
 
 log = logging.getLogger(__name__)
 
@@ -110,6 +111,34 @@ class _Session:
                          f"  support {r.left.support}/{r.right.support}")
 
 
+def close_until_stall(env, sess: _Session, params: ReflexParams, grip: dict, effort: float, timeout_s: float) -> None:
+    """Close onto the object with the grasp supervisor's CLOSING (``close_step`` per cycle at ``effort``,
+    fail-safe on bad frames) until the gripper stalls at 80 % of ``effort``.
+
+    F_stop is one of the thresholds this protocol measures, so contact must not end the closing
+    (:func:`~tactilereflex_gym.reflex.supervisor.without_contact_stop`); the gripper's stall does.
+    ``grip`` is the command the session sends; the closing frames are recorded as "closing".
+    """
+    contract = env.gripper_tactile_contract
+    closer = GraspSupervisor(without_contact_stop(params), stroke_range=contract.stroke_range,
+                             effort_range=contract.effort_range)
+    try:
+        closer.reset(env.tactile_frames(), env.gripper_state())
+        t0 = time.monotonic()
+        while True:
+            cycle = closer.step((contract.stroke_range[0], effort), env.tactile_frames(), env.gripper_state())
+            grip.update(stroke=cycle.sent[0], effort=cycle.sent[1])
+            sess.step("closing")
+            measured_e = env.gripper_state()[1]
+            if measured_e >= 0.8 * effort:
+                return
+            if time.monotonic() - t0 > timeout_s:
+                raise RuntimeError(ERR_NO_STALL.format(timeout=timeout_s, effort=measured_e, cmd=effort,
+                                                       stroke=contract.stroke_range[1] * 1000))
+    finally:
+        closer.close()
+
+
 def record_protocol(env, base: ReflexParams, prompter: Prompter, cfg: ProtocolConfig | None = None,
                     say: Callable[[str], None] = print) -> CalibrationRecording:
     """Guide the protocol on a reset :class:`PiperEnv` and return the labelled recording."""
@@ -143,18 +172,7 @@ def record_protocol(env, base: ReflexParams, prompter: Prompter, cfg: ProtocolCo
         prompter.ask("place_object", "Step 2/5: place the object ON ITS SUPPORT between the fingers, centred on "
                      f"both gels. The gripper will then close slowly at effort {effort:.0f} and hold.")
         sess.episode += 1
-        stroke = float(env.gripper_state()[0])
-        t0 = time.monotonic()
-        while True:
-            stroke = max(stroke - base.close_step, env.stroke_range[0])
-            grip.update(stroke=stroke, effort=effort)
-            sess.step("closing")
-            measured_e = env.gripper_state()[1]
-            if measured_e >= 0.8 * effort:
-                break
-            if time.monotonic() - t0 > cfg.close_timeout_s:
-                raise RuntimeError(ERR_NO_STALL.format(timeout=cfg.close_timeout_s, effort=measured_e, cmd=effort,
-                                                       stroke=env.stroke_range[1] * 1000))
+        close_until_stall(env, sess, params, grip, effort, cfg.close_timeout_s)
         grip["stroke"] = float(env.gripper_state()[0])
         say(f"holding at {grip['stroke'] * 1000:.1f} mm, effort {effort:.0f}")
         # the gel keeps indenting for a moment after the stall: not part of the static statistics
