@@ -131,22 +131,27 @@ class TactileReflexWrapper(gymnasium.ActionWrapper, gymnasium.utils.RecordConstr
     # ------------------------------------------------------------------ configuration (the supervisor's)
     @property
     def params(self) -> ReflexParams:
+        """The supervisor's reflex parameters."""
         return self.supervisor.params
 
     @property
     def channels(self) -> str:
+        """The reflex channel set as given (``"A"``-``"D"``)."""
         return self.supervisor.channels
 
     @property
     def enabled(self) -> bool:
+        """False in pass-through mode (state OFF)."""
         return self.supervisor.enabled
 
     @property
     def intent_margin(self) -> float:
+        """Stroke margin (m) of the close and open intents."""
         return self.supervisor.intent_margin
 
     @property
     def stale_limit(self) -> int | None:
+        """Bit-identical frame repeats tolerated before the fail-safe (None: no check)."""
         return self.supervisor.stale_limit
 
     # ------------------------------------------------------------------ construction helpers
