@@ -21,8 +21,9 @@ import sys
 
 import numpy as np
 
+from tactilereflex_gym.contract import control_hz_of
 from tactilereflex_gym.policies.demos import record_demonstrations
-from tactilereflex_gym.policies.demos_source import control_hz_of, demo_trajectory_of, mujoco_model_data
+from tactilereflex_gym.policies.demos_source import demo_trajectory_of, mujoco_model_data
 from tactilereflex_gym.policies.learning_env import STUB_ENV_ID, LearningEnvConfig, make_base_env
 from tactilereflex_gym.policies.trajectory import JointTrajectory, TrajectoryPolicy
 from tactilereflex_gym.sim.conventions import TARGET_BODY

@@ -16,7 +16,7 @@ import time
 import gymnasium as gym
 
 import tactilereflex_gym  # noqa: F401  (registers the env ids)
-from tactilereflex_gym.policies.demos_source import control_hz_of
+from tactilereflex_gym.contract import control_hz_of
 from tactilereflex_gym.policies.teleop import KeyboardTeleop
 from tactilereflex_gym.policies.trajectory import TrajectoryRecorder
 from tactilereflex_gym.wrappers import TactileReflexWrapper

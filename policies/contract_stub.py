@@ -15,12 +15,17 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from tactilereflex_gym.contract import EFFORT_MAX, STROKE_MAX_M, GripperTactileContract
+from tactilereflex_gym.contract import (
+    EFFORT_MAX,
+    PIPER_JOINT_LIMITS_RAD,
+    STROKE_MAX_M,
+    GripperTactileContract,
+)
 
 from .trajectory import JointTrajectory
 
-_Q_LOW = np.array([-2.6, 0.0, -3.0, -1.8, -1.3, -3.1])
-_Q_HIGH = np.array([2.6, 3.1, 0.0, 1.8, 1.3, 3.1])
+# the Piper's limits, as in the MuJoCo and real envs, so that a policy moves between them unchanged
+_Q_LOW, _Q_HIGH = np.asarray(PIPER_JOINT_LIMITS_RAD, float).T
 TILT_JOINT = 5
 """Joint whose angle is the pour tilt in this stub."""
 SLIP_DROP_PX = 12.0

@@ -8,21 +8,12 @@ import gymnasium as gym
 
 from .trajectory import ERR_DEMO_FORMAT, JointTrajectory, as_joint_trajectory
 
-__all__ = ["ERR_DEMO_FORMAT", "ERR_NO_DEMO", "as_joint_trajectory", "control_hz_of", "demo_trajectory_of", "mujoco_model_data"]
+__all__ = ["ERR_DEMO_FORMAT", "ERR_NO_DEMO", "as_joint_trajectory", "demo_trajectory_of", "mujoco_model_data"]
 
 ERR_NO_DEMO = (
     "{env} has no demo_trajectory(): the residual action mode, TrajectoryPolicy on the shipped demo "
     "and record_demos need an env that ships one (TactileReflex/Pour-v0 does)"
 )
-
-def control_hz_of(env: gym.Env, default: float = 12.0) -> float:
-    """The env's control rate: ``control_hz`` if declared, else ``1 / control_dt``, else ``default``."""
-    base = env.unwrapped
-    hz = getattr(base, "control_hz", None)
-    if hz is None and getattr(base, "control_dt", None):
-        hz = 1.0 / float(base.control_dt)
-    return float(hz) if hz else float(default)
-
 
 def mujoco_model_data(env: gym.Env) -> tuple[Any, Any]:
     """``(MjModel, MjData)`` of a MuJoCo env (``env.model``/``env.data`` or ``env.world.model``/``.data``)."""

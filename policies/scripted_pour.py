@@ -110,10 +110,11 @@ class ScriptedPourPolicy:
         site: str | None = None,
         joint_names: tuple[str, ...] | None = None,
     ) -> None:
+        from tactilereflex_gym.contract import control_hz_of
         from tactilereflex_gym.sim import conventions as cv
         from tactilereflex_gym.sim.piper_arm import JOINT_NAMES
 
-        from .demos_source import control_hz_of, mujoco_model_data
+        from .demos_source import mujoco_model_data
 
         base = env.unwrapped
         model, data = mujoco_model_data(env)

@@ -10,17 +10,25 @@ instance:
 * ``gripper_state() -> (stroke_m, effort_counts)``: the latest measured gripper opening and effort.
 
 Actions are ``[arm command (arm_dim values), stroke position (m), effort (counts)]``.
+
+Every env also states its control rate: ``control_hz``, or ``control_dt`` in seconds (read with
+:func:`control_hz_of`).
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
-from typing import Protocol, runtime_checkable
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
 STROKE_MAX_M = 0.07
+"""Widest opening of the Piper gripper (m)."""
 EFFORT_MAX = 5000.0
+"""Largest Piper gripper effort (counts of 0.001 N*m)."""
+DEFAULT_CONTROL_HZ = 12.0
+"""The paper's control rate (~12 Hz), the default of every env here."""
 PIPER_JOINT_LIMITS_RAD = (
     (-2.6179, 2.6179),
     (0.0, 3.14),
@@ -32,6 +40,7 @@ PIPER_JOINT_LIMITS_RAD = (
 """Joint limits of the Piper (piper_sdk's C_PiperParamManager / JointCtrl docs), radians: the sim arm
 and the real env share them, so both have the same action space."""
 
+ERR_CONTROL_HZ = "control_hz={value!r} must be a finite number > 0"
 ERR_NO_CONTRACT = (
     "{env} does not declare the gripper/tactile contract: it needs a `gripper_tactile_contract` "
     "attribute (tactilereflex_gym.contract.GripperTactileContract) and the methods {missing}. "
@@ -73,3 +82,24 @@ def missing_contract_parts(env: object) -> list[str]:
         if not callable(getattr(env, name, None)):
             missing.append(f"{name}()")
     return missing
+
+
+def check_control_hz(hz: Any) -> float:
+    """``hz`` as a float; ``ValueError`` (:data:`ERR_CONTROL_HZ`) unless it is a finite number > 0."""
+    if isinstance(hz, bool) or not isinstance(hz, (int, float)) or not math.isfinite(hz) or hz <= 0:
+        raise ValueError(ERR_CONTROL_HZ.format(value=hz))
+    return float(hz)
+
+
+def control_hz_of(env: Any, default: float | None = DEFAULT_CONTROL_HZ) -> float | None:
+    """The control rate of ``env`` (its unwrapped instance): ``control_hz``, else ``1 / control_dt``,
+    else ``default`` (None lets the caller say that the env declares no rate)."""
+    base = getattr(env, "unwrapped", env)
+    hz = getattr(base, "control_hz", None)
+    dt = getattr(base, "control_dt", None)
+    if hz is None and isinstance(dt, (int, float)) and not isinstance(dt, bool) and dt > 0:
+        hz = 1.0 / dt
+    if hz is None:
+        return None if default is None else float(default)
+    return check_control_hz(hz)
+

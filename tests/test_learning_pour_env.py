@@ -7,8 +7,9 @@ import argparse
 import numpy as np
 import pytest
 
+from tactilereflex_gym.contract import control_hz_of
 from tactilereflex_gym.policies import ScriptedPourPolicy, TrajectoryPolicy
-from tactilereflex_gym.policies.demos_source import control_hz_of, demo_trajectory_of
+from tactilereflex_gym.policies.demos_source import demo_trajectory_of
 from tactilereflex_gym.policies.learning_env import LearningEnvConfig, make_deploy_env
 from tactilereflex_gym.policies.rl_training import add_arguments, train
 

@@ -17,12 +17,17 @@ from typing import Any
 import gymnasium
 import numpy as np
 
-from tactilereflex_gym.contract import ERR_NO_CONTRACT, GripperTactileContract, missing_contract_parts
+from tactilereflex_gym.contract import (
+    DEFAULT_CONTROL_HZ,
+    ERR_NO_CONTRACT,
+    GripperTactileContract,
+    check_control_hz,
+    control_hz_of,
+    missing_contract_parts,
+)
 from tactilereflex_gym.reflex import ReflexController, ReflexParams, ReflexState, TactileProxies
 
 logger = logging.getLogger(__name__)
-
-DEFAULT_CONTROL_HZ = 12.0
 
 ERR_ACTION_SPACE = (
     "{env}: the reflex wrapper needs a flat gymnasium.spaces.Box action of shape (n,) holding the "
@@ -44,7 +49,6 @@ ERR_RESET_GRIPPER = (
 )
 ERR_MARGIN = "intent_margin={value!r} must be a finite number >= 0 metres"
 ERR_STALE_LIMIT = "stale_limit={value!r} must be None (no check) or an integer >= 1"
-ERR_CONTROL_HZ = "control_hz={value!r} must be a finite number > 0"
 WARN_DOUBLE_WRAP = (
     "{env} is already wrapped by a TactileReflexWrapper: two reflexes in series would each rewrite the "
     "gripper command; wrap the env once"
@@ -165,18 +169,13 @@ class TactileReflexWrapper(gymnasium.ActionWrapper, gymnasium.utils.RecordConstr
 
     @staticmethod
     def _resolve_control_hz(base: Any, control_hz: float | None) -> float:
-        hz = control_hz if control_hz is not None else getattr(base, "control_hz", None)
-        dt = getattr(base, "control_dt", None)
-        if hz is None and isinstance(dt, (int, float)) and not isinstance(dt, bool) and dt > 0:
-            hz = 1.0 / dt
+        hz = check_control_hz(control_hz) if control_hz is not None else control_hz_of(base, default=None)
         if hz is None:
             warnings.warn(
                 WARN_NO_CONTROL_HZ.format(env=type(base).__name__, hz=DEFAULT_CONTROL_HZ), stacklevel=3
             )
             hz = DEFAULT_CONTROL_HZ
-        if isinstance(hz, bool) or not isinstance(hz, (int, float)) or not math.isfinite(hz) or hz <= 0:
-            raise ValueError(ERR_CONTROL_HZ.format(value=hz))
-        return float(hz)
+        return hz
 
     def _clear_episode(self) -> None:
         self._state = ReflexState.IDLE

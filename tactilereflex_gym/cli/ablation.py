@@ -5,7 +5,8 @@ from __future__ import annotations
 import argparse
 import sys
 
-from tactilereflex_gym.experiments.common import CUPS, default_workers
+from tactilereflex_gym.experiments.common import default_workers
+from tactilereflex_gym.sim.cup import CUP_TYPES
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -14,7 +15,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         help="Phase 2: configs A-D on GraspPerturb-v0 (table, figure, video)",
         description=__doc__,
     )
-    p.add_argument("--cup", choices=CUPS, default="soft")
+    p.add_argument("--cup", choices=CUP_TYPES, default="soft")
     p.add_argument("--trials", type=int, default=5, help="trials per config (paper: 5)")
     p.add_argument("--out", default="results/ablation", help="results folder")
     p.add_argument("--params", default=None, help="calibrated params.json (default: shipped calibration)")

@@ -5,7 +5,8 @@ from __future__ import annotations
 import argparse
 import sys
 
-CUPS = ("soft", "hard")
+from tactilereflex_gym.sim.cup import CUP_TYPES
+
 ERR_RESOLUTION = "--resolution must look like 640x480 (width x height in pixels), got {value!r}"
 
 
@@ -23,7 +24,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         help="Phase 1: derive every reflex threshold from a static-hold-and-unload protocol",
         description=__doc__,
     )
-    p.add_argument("--cup", choices=CUPS, default="soft")
+    p.add_argument("--cup", choices=CUP_TYPES, default="soft")
     p.add_argument("--out", required=True, help="folder for params.json and the report")
     p.add_argument("--episodes", type=int, default=6, help="protocol trials (simulation; the paper ran 19 trials)")
     p.add_argument("--static-hold-s", type=float, default=20.0,

@@ -5,11 +5,12 @@ from __future__ import annotations
 import argparse
 import sys
 
-from tactilereflex_gym.experiments.common import CUPS, default_workers
+from tactilereflex_gym.experiments.common import default_workers
+from tactilereflex_gym.sim.cup import CUP_TYPES
 
 
 def add_common_pour_args(p: argparse.ArgumentParser, trials: int, out: str) -> None:
-    p.add_argument("--cup", choices=CUPS, default="soft")
+    p.add_argument("--cup", choices=CUP_TYPES, default="soft")
     p.add_argument("--volumes", type=float, nargs="+", default=[45.0, 90.0], help="water volumes (ml)")
     p.add_argument("--trials", type=int, default=trials, help="trials per volume and condition")
     p.add_argument("--out", default=out, help="results folder")

@@ -21,10 +21,10 @@ from typing import Any
 import numpy as np
 
 from tactilereflex_gym.reflex.params import ReflexParams
+from tactilereflex_gym.sim.cup import CUP_TYPES
 
 logger = logging.getLogger(__name__)
 
-CUPS = ("soft", "hard")
 SHIPPED_PARAMS = "calibrated_{cup}.json"
 
 ERR_NO_CALIBRATION = (
@@ -40,8 +40,8 @@ ERR_TRIAL_FAILED = "trial {label} failed: {exc!r} (rerun it alone with --workers
 
 def shipped_params_path(cup: str) -> Path:
     """Path of the calibrated parameter file shipped in the package for ``cup``."""
-    if cup not in CUPS:
-        raise ValueError(ERR_UNKNOWN_CUP.format(cup=cup, choices=CUPS))
+    if cup not in CUP_TYPES:
+        raise ValueError(ERR_UNKNOWN_CUP.format(cup=cup, choices=CUP_TYPES))
     return Path(str(resources.files("tactilereflex_gym") / "data" / SHIPPED_PARAMS.format(cup=cup)))
 
 
@@ -62,8 +62,8 @@ def resolve_calibrated_params(cup: str, params_path: str | Path | None = None) -
     There is deliberately no fallback to the paper's Table V preset: those numbers belong to the
     real MC-Tac sensor, not the simulated one.
     """
-    if cup not in CUPS:
-        raise ValueError(ERR_UNKNOWN_CUP.format(cup=cup, choices=CUPS))
+    if cup not in CUP_TYPES:
+        raise ValueError(ERR_UNKNOWN_CUP.format(cup=cup, choices=CUP_TYPES))
     path = Path(params_path) if params_path is not None else shipped_params_path(cup)
     if not path.is_file():
         raise FileNotFoundError(ERR_NO_CALIBRATION.format(cup=cup, path=path))

@@ -27,6 +27,8 @@ from typing import Any
 
 import numpy as np
 
+from tactilereflex_gym.contract import control_hz_of
+from tactilereflex_gym.experiments.common import ERR_UNKNOWN_CUP
 from tactilereflex_gym.reflex import ReflexParams, TactileProxies, write_calibration
 from tactilereflex_gym.reflex.calibration import (
     ERR_COP_OVERLAP,
@@ -39,13 +41,13 @@ from tactilereflex_gym.reflex.calibration import (
     estimate_noise_floor,
     slip_events,
 )
+from tactilereflex_gym.reflex.params import PAPER_TABLE_V
+from tactilereflex_gym.sim.cup import CUP_TYPES
 
 logger = logging.getLogger(__name__)
 
-CUPS = ("soft", "hard")
 ENV_ID = "TactileReflex/CalibrationProtocol-v0"
 
-ERR_UNKNOWN_CUP = "unknown cup {cup!r}: choose one of {choices}"
 ERR_NO_NOISE = (
     "the protocol produced only {n} no-contact frame pair(s) before the first contact; at least {need} "
     "are needed to estimate tau and n_min (start with the gripper open and record longer)"
@@ -61,11 +63,6 @@ ERR_ENV_MISSING = (
 )
 
 # --- the paper's reported values (for the side-by-side comparison only; never used as thresholds)
-PAPER_THRESHOLDS: dict[str, dict[str, float]] = {
-    "soft": {"theta_s": 0.20, "theta_q": 0.12, "theta_c": -10.0, "f_lim": 45.0, "f_stop": 1.3},
-    "hard": {"theta_s": 0.20, "theta_q": 0.10, "theta_c": -3.5, "f_lim": 100.0, "f_stop": 5.5},
-}
-"""Paper table ``tab:thresholds`` (real MC-Tac sensors)."""
 PAPER_SY_SEPARATION: dict[str, dict[str, Any]] = {
     "soft": {"noise_p95": 0.112, "liftoff": (0.429, "3.8x", "11"), "push": (0.207, "---", ">=55")},
     "hard": {"noise_p95": 0.083, "liftoff": (0.204, "2.4x", "7"), "push": (0.201, "---", "45")},
@@ -305,7 +302,7 @@ def drive_sim_protocol(
     stats = stats or SimProtocolStats()
     policy = policy if policy is not None else ScriptedGrasp()
     u = env.unwrapped
-    hz = float(getattr(u, "control_hz", 12.0))
+    hz = control_hz_of(env)
     for ep, seed in enumerate(seeds):
         obs, info = env.reset(seed=int(seed))
         stats.seeds.append(int(seed))
@@ -371,8 +368,8 @@ def run_sim_calibration(
 
     ``static_hold_s`` per episode (6 x 20 s = the paper's 2 min of static hold in total).
     """
-    if cup not in CUPS:
-        raise ValueError(ERR_UNKNOWN_CUP.format(cup=cup, choices=CUPS))
+    if cup not in CUP_TYPES:
+        raise ValueError(ERR_UNKNOWN_CUP.format(cup=cup, choices=CUP_TYPES))
     if not (isinstance(episodes, int) and episodes > 0):
         raise ValueError(ERR_EPISODES.format(value=episodes))
     import gymnasium
@@ -488,7 +485,7 @@ def comparison_tables(result: CalibrationResult, rec: CalibrationRecording, cup:
                       fallbacks: list[str] | None = None) -> str:
     """Markdown: calibrated thresholds and S_y separation next to the paper's tables."""
     p = result.params
-    paper = PAPER_THRESHOLDS.get(cup or "", {})
+    paper = PAPER_TABLE_V.get(cup or "", {})
     lines = [f"## Comparison with the paper ({cup or 'unknown'} cup)", ""]
     for note in fallbacks or []:
         lines += [f"**Warning:** {note}", ""]
@@ -560,7 +557,7 @@ def _comparison_png(result: CalibrationResult, cup: str | None, path: Path) -> P
         import matplotlib.pyplot as plt
     except ImportError:  # pragma: no cover
         return None
-    paper = PAPER_THRESHOLDS.get(cup or "")
+    paper = PAPER_TABLE_V.get(cup or "")
     if paper is None:
         return None
     names = ["theta_s", "theta_q", "theta_c", "f_lim", "f_stop"]

@@ -22,12 +22,12 @@ from typing import Any
 
 import numpy as np
 
+from tactilereflex_gym.contract import control_hz_of
 from tactilereflex_gym.experiments import common, plots, report
 from tactilereflex_gym.experiments.common import TrialResult, TrialSpec
 from tactilereflex_gym.experiments.episode import STATE_CODES, gated_slip
 from tactilereflex_gym.experiments.trial import (
     count_or_sum,
-    env_control_hz,
     ever,
     first_time,
     holding_mask,
@@ -177,7 +177,7 @@ def run_pour_trial(spec: TrialSpec) -> TrialResult:
     raw = env.unwrapped
     if not callable(getattr(raw, "demo_trajectory", None)):
         raise ValueError(ERR_NO_TRAJECTORY.format(env=type(raw).__name__))
-    hz = env_control_hz(env)
+    hz = control_hz_of(env)
     policy, n_steps = demo_policy(raw.demo_trajectory(), hz)
     return run_recorded_trial(
         spec, env, policy,

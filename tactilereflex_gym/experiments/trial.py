@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from tactilereflex_gym.contract import control_hz_of
 from tactilereflex_gym.experiments.episode import STATE_CODES, EpisodeRecorder
 from tactilereflex_gym.experiments.video import VideoRecorder
 from tactilereflex_gym.reflex.params import ReflexParams
@@ -204,7 +205,7 @@ def run_recorded_trial(
 
     video = None
     if spec.video_path:
-        video = VideoRecorder(spec.video_path, fps=env_control_hz(env),
+        video = VideoRecorder(spec.video_path, fps=control_hz_of(env),
                               stride=int(spec.options.get("video_stride", VIDEO_STRIDE)),
                               fmt=spec.options.get("video_format", "auto"))
     t0 = time.perf_counter()
@@ -221,16 +222,6 @@ def run_recorded_trial(
         result["video"] = str(path) if path else ""
     return TrialResult(spec=spec, metrics=result, series=series, wall_s=time.perf_counter() - t0,
                        timeline=timeline)
-
-
-def env_control_hz(env, default: float = 12.0) -> float:
-    """The env's control rate: ``control_hz`` or ``1 / control_dt`` of the unwrapped env."""
-    raw = env.unwrapped
-    if getattr(raw, "control_hz", None):
-        return float(raw.control_hz)
-    if getattr(raw, "control_dt", None):
-        return 1.0 / float(raw.control_dt)
-    return default
 
 
 def deform_threshold_mm(env) -> float:

@@ -19,6 +19,8 @@ from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
+from tactilereflex_gym.contract import EFFORT_MAX, STROKE_MAX_M
+
 FLOW_BACKENDS = ("farneback_roi", "farneback_full", "dis")
 
 ERR_UNKNOWN_PRESET = "unknown preset {name!r}: choose one of {choices}"
@@ -34,6 +36,16 @@ ERR_FILE_FORMAT = "cannot read reflex parameters from {path}: {reason}"
 
 RESOLUTION_NOTE = "tactile_resolution"
 """``ReflexParams.notes`` key: [width, height] of the frames the pixel thresholds were calibrated on."""
+
+PAPER_TABLE_V: dict[str, dict[str, float]] = {
+    "soft": {"theta_s": 0.20, "theta_q": 0.12, "theta_c": -10.0, "f_lim": 45.0, "f_stop": 1.3},
+    "hard": {"theta_s": 0.20, "theta_q": 0.10, "theta_c": -3.5, "f_lim": 100.0, "f_stop": 5.5},
+}
+"""The paper's Table V (``tab:thresholds``) per cup: thresholds calibrated on its real MC-Tac sensors."""
+PAPER_TABLE_V_RESOLUTION = (640, 480)
+"""[width, height] of the MC-Tac frames the Table V pixel thresholds belong to."""
+PRESETS = tuple(PAPER_TABLE_V)
+"""Names accepted by :meth:`ReflexParams.preset` (and as a ``params`` spec)."""
 
 
 @dataclass
@@ -108,7 +120,7 @@ class ReflexParams:
 
     # --- controller (Sec. III-B, Algorithm 1) ---
     e_init: float = 1200.0
-    e_max: float = 5000.0
+    e_max: float = EFFORT_MAX
     de_slip: float = 300.0
     de_prot: float = 400.0
     de_rel: float = 200.0
@@ -118,7 +130,7 @@ class ReflexParams:
     dp_max: float = 0.004
     """Maximum total anti-slip stroke reduction below p_hold (m)."""
     p_min: float = 0.0
-    p_open: float = 0.07
+    p_open: float = STROKE_MAX_M
     """Stroke commanded in IDLE when the policy asks to open (m)."""
     close_step: float = 0.002
     """Stroke decrease per cycle during CLOSING (m)."""
@@ -200,8 +212,8 @@ class ReflexParams:
             bad(f"f_lim={self.f_lim} and f_stop={self.f_stop} must be > 0")
         if self.f_stop >= self.f_lim:
             bad(f"f_stop={self.f_stop} must be below f_lim={self.f_lim}")
-        if not 0 <= self.e_init <= self.e_max <= 5000:
-            bad(f"need 0 <= e_init ({self.e_init}) <= e_max ({self.e_max}) <= 5000 effort counts")
+        if not 0 <= self.e_init <= self.e_max <= EFFORT_MAX:
+            bad(f"need 0 <= e_init ({self.e_init}) <= e_max ({self.e_max}) <= {EFFORT_MAX:g} effort counts")
         if self.de_prot <= self.de_slip:
             bad(
                 f"de_prot={self.de_prot} must exceed de_slip={self.de_slip} so that protect "
@@ -210,22 +222,17 @@ class ReflexParams:
         for name in ("de_slip", "de_prot", "de_rel", "dp_slip", "dp_prot", "dp_rel", "dp_max", "close_step"):
             if getattr(self, name) <= 0:
                 bad(f"{name}={getattr(self, name)} must be > 0")
-        if not 0.0 <= self.p_min < self.p_open <= 0.07:
-            bad(f"need 0 <= p_min ({self.p_min}) < p_open ({self.p_open}) <= 0.07 m")
+        if not 0.0 <= self.p_min < self.p_open <= STROKE_MAX_M:
+            bad(f"need 0 <= p_min ({self.p_min}) < p_open ({self.p_open}) <= {STROKE_MAX_M:g} m")
 
     # ------------------------------------------------------------------ presets / io
     @classmethod
     def preset(cls, name: str) -> ReflexParams:
         """Paper Table V values for the ``soft`` or ``hard`` cup (real MC-Tac sensor scale)."""
-        table = {
-            "soft": dict(theta_s=0.20, theta_q=0.12, theta_c=-10.0, f_lim=45.0, f_stop=1.3),
-            "hard": dict(theta_s=0.20, theta_q=0.10, theta_c=-3.5, f_lim=100.0, f_stop=5.5),
-        }
-        if name not in table:
-            raise ValueError(ERR_UNKNOWN_PRESET.format(name=name, choices=sorted(table)))
-        # the paper's pixel thresholds are for its 640x480 MC-Tac frames
-        return cls(gamma=1.5, alpha=0.3, source=f"paper Table V ({name})", notes={RESOLUTION_NOTE: [640, 480]},
-                   **table[name])
+        if name not in PAPER_TABLE_V:
+            raise ValueError(ERR_UNKNOWN_PRESET.format(name=name, choices=sorted(PAPER_TABLE_V)))
+        return cls(gamma=1.5, alpha=0.3, source=f"paper Table V ({name})",
+                   notes={RESOLUTION_NOTE: list(PAPER_TABLE_V_RESOLUTION)}, **PAPER_TABLE_V[name])
 
     def replace(self, **changes: Any) -> ReflexParams:
         """A validated copy with ``changes`` applied."""
@@ -281,7 +288,7 @@ class ReflexParams:
             return cls()
         if isinstance(spec, ReflexParams):
             return spec
-        if isinstance(spec, str) and spec in ("soft", "hard"):
+        if isinstance(spec, str) and spec in PAPER_TABLE_V:
             return cls.preset(spec)
         return cls.load(spec)
 

@@ -17,6 +17,7 @@ import math
 import mujoco
 import numpy as np
 
+from tactilereflex_gym.contract import EFFORT_MAX, STROKE_MAX_M
 from tactilereflex_gym.sim import conventions as cv
 from tactilereflex_gym.sim import scene
 from tactilereflex_gym.sim.cup import CupSpec, cup_spec
@@ -41,8 +42,8 @@ SUPPORT_DROP_SPEED = 0.05
 """Speed (m/s) at which a removed support block moves down, away from the cup."""
 SUPPORT_DROP_DEPTH = 0.04
 
-ERR_BAD_EFFORT = "effort={value!r} must be a finite number of Piper effort counts in [0, 5000]"
-ERR_BAD_STROKE = "stroke={value!r} must be a finite opening in [0, 0.07] m"
+ERR_BAD_EFFORT = f"effort={{value!r}} must be a finite number of Piper effort counts in [0, {EFFORT_MAX:g}]"
+ERR_BAD_STROKE = f"stroke={{value!r}} must be a finite opening in [0, {STROKE_MAX_M:g}] m"
 ERR_BAD_ARM = "arm target {value!r} must be 6 finite joint angles (rad)"
 
 ExternalForce = Protocol
@@ -146,7 +147,7 @@ class SimWorld:
                 m.body_mass[b] = nom["mass"][b] * scale
         self.spec = spec
 
-    def reset(self, spec: CupSpec | None = None, volume_ml: float | None = None, stroke: float = 0.07) -> None:
+    def reset(self, spec: CupSpec | None = None, volume_ml: float | None = None, stroke: float = STROKE_MAX_M) -> None:
         """New episode: home pose, open gripper, cup on its support, water refilled."""
         self.apply_spec(spec or self.nominal_spec)
         if volume_ml is not None:
@@ -177,9 +178,9 @@ class SimWorld:
     def set_gripper(self, stroke: float, effort: float) -> None:
         """Stroke position target (m) and effort (counts): a stiff position servo on the opening
         whose force is clipped to effort * EFFORT_TO_FORCE."""
-        if not (_finite_scalar(stroke) and 0.0 <= stroke <= 0.07 + 1e-9):
+        if not (_finite_scalar(stroke) and 0.0 <= stroke <= STROKE_MAX_M + 1e-9):
             raise ValueError(ERR_BAD_STROKE.format(value=stroke))
-        if not (_finite_scalar(effort) and 0.0 <= effort <= 5000.0 + 1e-6):
+        if not (_finite_scalar(effort) and 0.0 <= effort <= EFFORT_MAX + 1e-6):
             raise ValueError(ERR_BAD_EFFORT.format(value=effort))
         self.stroke_cmd = float(stroke)
         self.effort_cmd = float(effort)
@@ -189,7 +190,7 @@ class SimWorld:
 
     # The servo runs once per chunk of substeps: scalar math, not numpy (same values, a few us less).
     def _apply_servo(self) -> None:
-        self.data.ctrl[self._grip_act] = _clip(self.stroke_cmd + self._servo_i, 0.0, 0.07)
+        self.data.ctrl[self._grip_act] = _clip(self.stroke_cmd + self._servo_i, 0.0, STROKE_MAX_M)
 
     def _integrate_servo(self, dt: float) -> None:
         d = self.data
@@ -321,7 +322,7 @@ class SimWorld:
         d = self.data
         stroke = float(d.ten_length[self._stroke_tendon])
         effort = abs(float(d.actuator_force[self._grip_act])) / scene.EFFORT_TO_FORCE
-        return stroke, min(effort, 5000.0)
+        return stroke, min(effort, EFFORT_MAX)
 
     def arm_qpos(self) -> np.ndarray:
         return self.data.qpos[self._arm_qpos].copy()
