@@ -18,6 +18,7 @@ Every env also states its control rate: ``control_hz``, or ``control_dt`` in sec
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass
 from typing import Any, Protocol, runtime_checkable
 
@@ -86,7 +87,7 @@ def missing_contract_parts(env: object) -> list[str]:
 
 def check_control_hz(hz: Any) -> float:
     """``hz`` as a float; ``ValueError`` (:data:`ERR_CONTROL_HZ`) unless it is a finite number > 0."""
-    if isinstance(hz, bool) or not isinstance(hz, (int, float)) or not math.isfinite(hz) or hz <= 0:
+    if isinstance(hz, bool) or not isinstance(hz, numbers.Real) or not math.isfinite(hz) or hz <= 0:
         raise ValueError(ERR_CONTROL_HZ.format(value=hz))
     return float(hz)
 
@@ -97,7 +98,7 @@ def control_hz_of(env: Any, default: float | None = DEFAULT_CONTROL_HZ) -> float
     base = getattr(env, "unwrapped", env)
     hz = getattr(base, "control_hz", None)
     dt = getattr(base, "control_dt", None)
-    if hz is None and isinstance(dt, (int, float)) and not isinstance(dt, bool) and dt > 0:
+    if hz is None and isinstance(dt, numbers.Real) and not isinstance(dt, bool) and dt > 0:
         hz = 1.0 / dt
     if hz is None:
         return None if default is None else float(default)
