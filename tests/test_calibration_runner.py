@@ -208,16 +208,18 @@ def test_cli_real_delegates_to_the_hardware_module(monkeypatch, tmp_path):
     seen = {}
     fake = types.ModuleType("tactilereflex_gym.apps.real_calibration")
 
-    def run_real_calibration(args):
-        seen.update(vars(args))
+    def run_real_calibration(robot, protocol, out, **kwargs):
+        seen.update(robot=robot, protocol=protocol, out=out, **kwargs)
         return 0
 
     fake.run_real_calibration = run_real_calibration
+    fake.protocol_from_args = lambda args: ("protocol", args.episodes)
     fake.add_real_calibration_args = lambda parser: None
     monkeypatch.setitem(sys.modules, "tactilereflex_gym.apps.real_calibration", fake)
     rc = cli_main(["calibrate", "--real", "--cup", "soft", "--out", str(tmp_path), "--can-channel", "can1",
-                   "--cameras", "2", "3"])
-    assert rc == 0 and seen["can_channel"] == "can1" and seen["cameras"] == ["2", "3"]
+                   "--cameras", "2", "3", "--episodes", "4"])
+    assert rc == 0 and seen["robot"].can_channel == "can1" and seen["robot"].cameras == ("2", "3")
+    assert seen["protocol"] == ("protocol", 4) and seen["cup"] == "soft" and not seen["dry_run"]
 
 
 def test_theta_c_fallback_is_flagged_not_silent(recorded, tmp_path):

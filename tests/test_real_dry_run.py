@@ -1,32 +1,30 @@
 """The TactileReflexWrapper on PiperEnv in dry-run mode (SDK, virtual CAN, threads, watchdog),
 and the hardware calibration protocol driven by scripted prompts."""
 
-import argparse
 import json
 
 import pytest
 
-from tactilereflex_gym.apps.dry_run import run_dry_run
-from tactilereflex_gym.apps.real_calibration import run_real_calibration
+from tactilereflex_gym.apps.dry_run import DRY_RUN_CONFIG, run_dry_run
+from tactilereflex_gym.apps.real_calibration import ProtocolConfig, run_real_calibration
 from tactilereflex_gym.testing.piper_fixtures import RELAXED_LIVENESS
 
 pytestmark = pytest.mark.slow  # whole dry-run sessions on the simulated Piper node
 
 # Liveness timing is tested in test_hardware_watchdog.py; here a loaded CI core must not end the
 # grasp early, so the liveness limits are relaxed (every other check stays as in production).
-RELAXED = RELAXED_LIVENESS
+RELAXED = DRY_RUN_CONFIG.replace(watchdog=RELAXED_LIVENESS)
 
 
 def test_reflex_holds_the_grasp_that_fixed_effort_drops(no_leaks):
     lines = []
-    held = run_dry_run(duration_s=4.0, lift_s=2.0, reflex=True, say=lines.append, env_kwargs={"watchdog": RELAXED})
+    held = run_dry_run(RELAXED, duration_s=4.0, lift_s=2.0, reflex=True, say=lines.append)
     assert held.fault is None, held.fault
     assert [s for _, s in held.states][-2:] == ["CLOSING", "HOLDING"]
     assert held.fired.get("slip", 0) >= 1 and held.effort_max > 1200  # the weight made it slip, it tightened
     assert held.held and not held.dropped
     assert any("grasp held" in line for line in lines)
-    passthrough = run_dry_run(duration_s=4.0, lift_s=2.0, reflex=False, say=lambda s: None,
-                              env_kwargs={"watchdog": RELAXED})
+    passthrough = run_dry_run(RELAXED, duration_s=4.0, lift_s=2.0, reflex=False, say=lambda s: None)
     assert passthrough.fault is None
     assert passthrough.dropped and passthrough.effort_max == 1200  # same script, nominal effort only
 
@@ -55,10 +53,11 @@ def test_real_cli_refuses_to_move_without_yes(capsys):
 
 def test_calibration_protocol_with_scripted_prompts(no_leaks, tmp_path):
     seen = []
-    args = argparse.Namespace(dry_run=True, out=str(tmp_path), static_s=4.5, control_hz=24.0, unloads=2, presses=1,
-                              noise_s=1.0, unload_window_s=1.0, press_window_s=1.0, tactile_size=(120, 160))
+    protocol = ProtocolConfig(static_s=4.5, unloads=2, presses=1, noise_s=1.0, unload_window_s=1.0,
+                              press_window_s=1.0)
     with pytest.warns(UserWarning, match="record longer"):  # few samples for P99.9: the core says so
-        assert run_real_calibration(args, say=seen.append, watchdog=RELAXED) == 0
+        assert run_real_calibration(RELAXED.replace(control_hz=24.0), protocol, tmp_path, dry_run=True,
+                                    say=seen.append) == 0
     params = json.loads((tmp_path / "params.json").read_text())
     assert (tmp_path / "report.txt").is_file() and (tmp_path / "recording.npz").is_file()
     assert params["tau"] > 0 and params["theta_s"] > 0 and params["f_stop"] < params["f_lim"]

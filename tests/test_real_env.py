@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from tactilereflex_gym.contract import PIPER_JOINT_LIMITS_RAD, GripperTactileContract, missing_contract_parts
-from tactilereflex_gym.envs.piper_env import ERR_ARM_MODE, PiperEnv
+from tactilereflex_gym.envs.piper_config import ERR_ARM_MODE, PiperConfig
+from tactilereflex_gym.envs.piper_env import PiperEnv
 from tactilereflex_gym.hardware.cameras import ERR_CAMERA_OPEN
 from tactilereflex_gym.hardware.frames import PlaybackSource
 from tactilereflex_gym.hardware.piper_link import CAN_UP_HINT
@@ -178,3 +179,36 @@ def test_spaces_equal_the_mujoco_env():
     finally:
         sim.close()
         real.close()
+
+
+def test_one_config_dataclass_builds_the_env():
+    from tactilereflex_gym.envs.piper_config import ERR_UNKNOWN_OPTION
+    from tactilereflex_gym.hardware.cameras import CameraSettings
+
+    settings = CameraSettings(exposure=-4.0, white_balance=None, fps=60.0)
+    cfg = PiperConfig(can_channel="can7", cameras=[3, "/dev/video5"], tactile_size=[240, 320], control_hz=24,
+                      camera_settings=settings, max_episode_s=2.0)
+    assert cfg.cameras == (3, "/dev/video5") and cfg.tactile_size == (240, 320) and cfg.control_hz == 24.0
+    env = PiperEnv(cfg)
+    assert env.config == cfg and env.link.channel == "can7" and env.max_steps == 48
+    assert env.cameras.left.settings == settings and env.cameras.right.spec == "/dev/video5"  # camera settings inside
+    assert env.observation_space["tactile"].shape == (2, 240, 320)
+    # keyword options lay over the config (and over the defaults), so gymnasium.make takes either
+    assert PiperEnv(cfg, control_hz=12.0).config == cfg.replace(control_hz=12.0)
+    assert PiperEnv(can_channel="can7").config == PiperConfig(can_channel="can7")
+    made = gymnasium.make("TactileReflex/PiperReal-v0", config=cfg, strict=True)
+    assert made.unwrapped.config == cfg.replace(strict=True)
+    with pytest.raises(TypeError) as err:
+        PiperEnv(cfg, can="can0")
+    assert str(err.value).startswith(ERR_UNKNOWN_OPTION.split("{")[0]) and "'can'" in str(err.value)
+    with pytest.raises(ValueError, match="finite number > 0"):
+        PiperConfig(control_hz=0)
+
+
+def test_env_pickles_as_its_config():
+    import pickle
+
+    env = PiperEnv(PiperConfig(can_channel="can3", tactile_size=(48, 64), home_on_reset=False))
+    clone = pickle.loads(pickle.dumps(env))
+    assert isinstance(clone, PiperEnv) and clone is not env
+    assert clone.config == env.config and clone.link.channel == "can3" and not clone._connected

@@ -10,18 +10,43 @@ from __future__ import annotations
 
 import logging
 import uuid
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
-from tactilereflex_gym.envs.piper_env import DEFAULT_HOME, PiperEnv
+from tactilereflex_gym.apps.real_options import DRY_RUN_RESOLUTION
+from tactilereflex_gym.envs.piper_config import PiperConfig
+from tactilereflex_gym.envs.piper_env import PiperEnv
 from tactilereflex_gym.hardware.frames import RenderedSource
 from tactilereflex_gym.testing.grasp_scene import SyntheticGraspScene
 from tactilereflex_gym.testing.sim_node import SimulatedPiperNode
 
 log = logging.getLogger(__name__)
+
+DRY_RUN_CONFIG = PiperConfig(tactile_size=DRY_RUN_RESOLUTION[::-1])
+"""The dry run's robot: the defaults at the synthetic sensors' frame size (CAN and cameras are replaced)."""
+
+
+@contextmanager
+def simulated_piper(config: PiperConfig = DRY_RUN_CONFIG, mass_kg: float = 0.1, seed: int = 0,
+                    fps: float = 30.0, tag: str = "dry") -> Iterator[tuple[PiperEnv, SyntheticGraspScene]]:
+    """A :class:`PiperEnv` made from ``config`` on a :class:`SimulatedPiperNode` (fresh virtual CAN
+    channel) with two cameras rendering a :class:`SyntheticGraspScene`; env and node closed after."""
+    channel = f"tactilereflex-{tag}-{uuid.uuid4().hex[:8]}"
+    node = SimulatedPiperNode(channel, initial_q=np.asarray(config.home_qpos)).start()
+    env = None
+    try:
+        scene = SyntheticGraspScene(node, shape=config.tactile_size, seed=seed, mass_kg=mass_kg)
+        cams = (RenderedSource("left", scene.render_left, fps=fps), RenderedSource("right", scene.render_right, fps=fps))
+        env = PiperEnv(config.replace(can_channel=channel, can_bustype="virtual", cameras=cams))
+        yield env, scene
+    finally:
+        if env is not None:
+            env.close()  # idempotent: a wrapper may have closed it already
+        node.stop()
 
 
 @dataclass
@@ -114,42 +139,33 @@ def run_grasp_session(
 
 
 def run_dry_run(
+    config: PiperConfig = DRY_RUN_CONFIG,
     duration_s: float = 5.0,
     params: Any = "soft",
     reflex: bool = True,
     seed: int = 0,
-    tactile_size: tuple[int, int] = (120, 160),
     grasp_s: float = 0.4,
     lift_s: float = 2.0,
     e_nominal: float = 1200.0,
     mass_kg: float = 0.1,
     say: Callable[[str], None] = print,
-    env_kwargs: dict | None = None,
 ) -> DryRunReport:
-    """Run one scripted grasp-and-hold session on the simulated Piper; returns what happened."""
+    """Run one scripted grasp-and-hold session of ``duration_s`` on the simulated Piper made from
+    ``config`` (its CAN channel and cameras are replaced); returns what happened."""
     from tactilereflex_gym.wrappers import TactileReflexWrapper
 
-    channel = f"tactilereflex-dry-{uuid.uuid4().hex[:8]}"
-    node = SimulatedPiperNode(channel, initial_q=np.asarray(DEFAULT_HOME))
-    node.start()
-    scene = SyntheticGraspScene(node, shape=tactile_size, seed=seed, mass_kg=mass_kg)
-    cams = (RenderedSource("left", scene.render_left, fps=30.0), RenderedSource("right", scene.render_right, fps=30.0))
-    env = wrapped = None
-    try:
-        env = PiperEnv(can_channel=channel, can_bustype="virtual", cameras=cams, tactile_size=tactile_size,
-                       max_episode_s=duration_s, **(env_kwargs or {}))
+    h, w = config.tactile_size
+    with simulated_piper(config.replace(max_episode_s=duration_s), mass_kg=mass_kg, seed=seed) as (env, scene):
         wrapped = TactileReflexWrapper(env, params=params, enabled=reflex)
-        say(f"dry run on virtual CAN channel {channel}: simulated Piper, synthetic tactile cameras "
-            f"{tactile_size[1]}x{tactile_size[0]}, object {scene.width * 1000:.0f} mm / {mass_kg * 1000:.0f} g")
-        report = run_grasp_session(wrapped, grasp_s, lift_s, e_nominal, on_lift=scene.liftoff, say=say, seed=seed)
+        try:
+            say(f"dry run on virtual CAN channel {env.link.channel}: simulated Piper, synthetic tactile cameras "
+                f"{w}x{h}, object {scene.width * 1000:.0f} mm / {mass_kg * 1000:.0f} g")
+            report = run_grasp_session(wrapped, grasp_s, lift_s, e_nominal, on_lift=scene.liftoff, say=say,
+                                       seed=seed)
+        finally:
+            wrapped.close()  # the reflex's worker threads, then the env's safe close
         st = scene.state()
         report.slide_mm, report.dropped = st["slide_mm"], st["dropped"]
-    finally:
-        if wrapped is not None:
-            wrapped.close()  # the reflex's worker threads, then the env's safe close
-        elif env is not None:
-            env.close()
-        node.stop()
     for line in report.lines():
         say(line)
     return report

@@ -18,16 +18,18 @@ the protocol without a person.
 from __future__ import annotations
 
 import argparse
+import contextlib
+import dataclasses
 import logging
 import time
-import uuid
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, Protocol
 
 import numpy as np
 
+from tactilereflex_gym.envs.piper_config import PiperConfig
 from tactilereflex_gym.reflex import ReflexParams
 from tactilereflex_gym.reflex.calibration import CalibrationRecording
 
@@ -43,6 +45,8 @@ ERR_CONTACT_LOST = (
 )
 ERR_WATCHDOG = "calibration stopped by the watchdog: {reason}; fix the cause and calibrate again"
 DRY_RUN_MASS_KG = 0.06
+CALIBRATION_EPISODE_S = 3600.0
+"""The whole protocol is one env episode: longer than any protocol."""
 STEPS = ("no_contact", "place_object", "remove_support", "replace_support", "press", "end_press", "done")
 
 
@@ -213,86 +217,54 @@ def write_calibration(recording: CalibrationRecording, base: ReflexParams, out: 
     return paths
 
 
-def add_real_calibration_args(p: argparse.ArgumentParser) -> None:
-    """Options of ``calibrate --real`` that cli/calibrate.py does not define itself."""
-    p.add_argument("--dry-run", action="store_true",
-                   help="with --real: run the protocol against the simulated Piper with scripted prompts")
+def add_real_calibration_args(p: argparse.ArgumentParser | Any) -> None:
+    """Protocol options of ``calibrate --real`` (the robot's are :func:`add_real_robot_arguments`)."""
     p.add_argument("--unloads", type=int, default=None, help="with --real: support removals (default --episodes)")
     p.add_argument("--presses", type=int, default=None, help="with --real: presses from below (default 2)")
     p.add_argument("--effort", type=float, default=None, help="with --real: holding effort (default e_init)")
     p.add_argument("--base-params", default=None, help="with --real: preset or file for what is not calibrated")
 
 
-def _arg(args: Any, name: str, default: Any) -> Any:
-    value = getattr(args, name, None)
-    return default if value is None else value
+def protocol_from_args(args: argparse.Namespace) -> ProtocolConfig:
+    """The protocol ``calibrate --real`` asks for: one static hold as long as all ``--episodes`` x
+    ``--static-hold-s`` of the simulated protocol, ``--unloads`` (default one per episode), ``--presses``."""
+    cfg = ProtocolConfig(static_s=float(args.static_hold_s) * max(1, int(args.episodes)),
+                         unloads=int(args.episodes if args.unloads is None else args.unloads), effort=args.effort)
+    return cfg if args.presses is None else dataclasses.replace(cfg, presses=int(args.presses))
 
 
-def _config_from_args(args: Any) -> ProtocolConfig:
-    """ProtocolConfig from our option names, or from cli/calibrate.py's (--episodes x --static-hold-s)."""
-    values = {f.name: getattr(args, f.name) for f in fields(ProtocolConfig) if getattr(args, f.name, None) is not None}
-    episodes = getattr(args, "episodes", None)
-    if "static_s" not in values and getattr(args, "static_hold_s", None) is not None:
-        # the simulated protocol holds static_hold_s per trial; here one hold as long as all trials
-        values["static_s"] = float(args.static_hold_s) * max(1, int(episodes or 1))
-    if "unloads" not in values and episodes is not None:
-        values["unloads"] = int(episodes)
-    return ProtocolConfig(**values)
+def run_real_calibration(robot: PiperConfig, protocol: ProtocolConfig, out: str | Path, base: ReflexParams | None = None,
+                         dry_run: bool = False, cup: str | None = None, prompter: Prompter | None = None,
+                         say: Callable[[str], None] = print) -> int:
+    """The protocol on the Piper ``robot`` describes (or, ``dry_run``, on the simulated Piper with
+    scripted answers), then the thresholds and the report into ``out``; returns the exit code.
 
-
-def _cameras_from_args(args: Any) -> tuple:
-    cams = getattr(args, "cameras", None)
-    if cams:
-        return tuple(cams)
-    return _arg(args, "left_camera", "0"), _arg(args, "right_camera", "1")
-
-
-def _size_from_args(args: Any) -> tuple[int, int]:
-    if getattr(args, "tactile_size", None) is not None:
-        return tuple(int(v) for v in args.tactile_size)
-    if getattr(args, "resolution", None) is not None:
-        w, h = args.resolution  # calibrate's --resolution is W x H
-        return int(h), int(w)
-    return 480, 640
-
-
-def run_real_calibration(args: argparse.Namespace, prompter: Prompter | None = None,
-                         say: Callable[[str], None] = print, watchdog=None) -> int:
-    """Entry point of ``tactilereflex calibrate --real``; returns the exit code.
-
-    ``prompter`` replaces the console prompts; ``watchdog`` (a WatchdogConfig) the default limits.
+    ``prompter`` replaces the console prompts.
     """
+    # the robot stack (piper_sdk, python-can) loads only here: `tactilereflex calibrate` parses without it
+    from tactilereflex_gym.apps.dry_run import simulated_piper
     from tactilereflex_gym.envs.piper_env import PiperEnv
 
-    out = Path(_arg(args, "out", "results/calibration_real"))
-    base = ReflexParams.resolve(_arg(args, "base_params", None) or ReflexParams())
-    if getattr(args, "flow_backend", None):
-        base = base.replace(flow_backend=args.flow_backend)
-    cfg = _config_from_args(args)
-    size = _size_from_args(args)
-    hz = float(_arg(args, "control_hz", 12.0))
-    node = None
-    if getattr(args, "dry_run", False):
-        env, node, scene = _dry_run_env(size, hz, watchdog)
-        prompter = prompter or ScenePrompter(scene, say)
-    else:
-        env = PiperEnv(can_channel=_arg(args, "can_channel", None) or _arg(args, "can", "can0"),
-                       can_bustype="socketcan", cameras=_cameras_from_args(args), tactile_size=size,
-                       control_hz=hz, max_episode_s=3600.0, watchdog=watchdog)
-        prompter = prompter or ConsolePrompter()
-    say(f"real-robot calibration: static hold {cfg.static_s:.0f} s, {cfg.unloads} unloads, {cfg.presses} presses, "
-        f"tactile {size[1]}x{size[0]} at {hz:g} Hz -> {out}")
-    try:
-        with env:
-            env.reset()
-            recording = record_protocol(env, base, prompter, cfg, say=say)
-        meta = {"protocol": "static-hold-and-unload (real robot)" + (" dry run" if node is not None else ""),
-                "config": asdict(cfg), "tactile_size": list(size), "control_hz": hz,
-                "cup": getattr(args, "cup", None)}
-        write_calibration(recording, base, out, meta=meta, say=say)
-    finally:
-        if node is not None:
-            node.stop()
+    out = Path(out)
+    base = base if base is not None else ReflexParams()
+    robot = robot.replace(max_episode_s=CALIBRATION_EPISODE_S)
+    h, w = robot.tactile_size
+    say(f"real-robot calibration: static hold {protocol.static_s:.0f} s, {protocol.unloads} unloads, "
+        f"{protocol.presses} presses, tactile {w}x{h} at {robot.control_hz:g} Hz -> {out}")
+    with contextlib.ExitStack() as stack:
+        if dry_run:
+            # a light object: at e_init the grip carries it through the unloads (only the liftoff jolt slips)
+            env, scene = stack.enter_context(simulated_piper(robot, mass_kg=DRY_RUN_MASS_KG, tag="calib"))
+            prompter = prompter or ScenePrompter(scene, say)
+        else:
+            env = stack.enter_context(PiperEnv(robot))
+            prompter = prompter or ConsolePrompter()
+        env.reset()
+        recording = record_protocol(env, base, prompter, protocol, say=say)
+    meta = {"protocol": "static-hold-and-unload (real robot)" + (" dry run" if dry_run else ""),
+            "config": asdict(protocol), "tactile_size": list(robot.tactile_size), "control_hz": robot.control_hz,
+            "cup": cup}
+    write_calibration(recording, base, out, meta=meta, say=say)
     return 0
 
 
@@ -317,23 +289,3 @@ class ScenePrompter:
         elif step == "end_press":
             self.scene.press(0.0)
             self.scene.support()
-
-
-def _dry_run_env(size: tuple[int, int], control_hz: float, watchdog=None):
-    from tactilereflex_gym.envs.piper_env import DEFAULT_HOME, PiperEnv
-    from tactilereflex_gym.hardware.frames import RenderedSource
-    from tactilereflex_gym.testing.grasp_scene import SyntheticGraspScene
-    from tactilereflex_gym.testing.sim_node import SimulatedPiperNode
-
-    channel = f"tactilereflex-calib-{uuid.uuid4().hex[:8]}"
-    node = SimulatedPiperNode(channel, initial_q=np.asarray(DEFAULT_HOME)).start()
-    # a light object: at e_init the grip carries it through the unloads (only the liftoff jolt slips)
-    scene = SyntheticGraspScene(node, shape=size, seed=0, mass_kg=DRY_RUN_MASS_KG)
-    cams = (RenderedSource("left", scene.render_left), RenderedSource("right", scene.render_right))
-    try:
-        env = PiperEnv(can_channel=channel, can_bustype="virtual", cameras=cams, tactile_size=size,
-                       control_hz=control_hz, max_episode_s=3600.0, watchdog=watchdog)
-    except Exception:
-        node.stop()
-        raise
-    return env, node, scene

@@ -5,6 +5,9 @@ Same action/observation spaces and gripper/tactile contract as the MuJoCo envs
 between them unchanged. Arm mode ``"joint"`` only: absolute joint targets (rad), clipped to the
 joint limits and to ``max_joint_step`` rad per step from the last target.
 
+Everything the env is told comes in one :class:`~tactilereflex_gym.envs.piper_config.PiperConfig`
+(CAN link, cameras, control, safety).
+
 Lifecycle (each step logged): ``connect()`` opens CAN and cameras, ``enable()`` enables the motors
 in CAN/MOVE J mode, ``home()`` moves to ``home_qpos`` with the gripper open, ``close()`` leaves the
 robot in the safe state: no further motion commands (the arm holds its last target, motors stay
@@ -23,7 +26,7 @@ import logging
 import math
 import time
 import warnings
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from typing import Any
 
 import cv2
@@ -31,110 +34,59 @@ import gymnasium
 import numpy as np
 from gymnasium import spaces
 
-from tactilereflex_gym.contract import (
-    EFFORT_MAX,
-    PIPER_JOINT_LIMITS_RAD,
-    STROKE_MAX_M,
-    GripperTactileContract,
-)
-from tactilereflex_gym.hardware.cameras import CameraSettings, TactilePair, make_frame_source
+from tactilereflex_gym.contract import EFFORT_MAX, STROKE_MAX_M, GripperTactileContract
+from tactilereflex_gym.envs.piper_config import PiperConfig
+from tactilereflex_gym.hardware.cameras import TactilePair, make_frame_source
 from tactilereflex_gym.hardware.piper_link import PiperLink
 from tactilereflex_gym.hardware.units import clip_gripper, clip_joints
-from tactilereflex_gym.hardware.watchdog import Fault, SafetyFault, SafetySupervisor, WatchdogConfig
+from tactilereflex_gym.hardware.watchdog import Fault, SafetyFault, SafetySupervisor
 
 log = logging.getLogger(__name__)
 
-ERR_ARM_MODE = "arm_mode={mode!r}: the real env supports 'joint' only (absolute joint targets, rad)"
 ERR_ACTION_SHAPE = "action has shape {got}, expected (8,) = [6 joint targets rad, stroke m, effort counts]"
-ERR_CAMERAS = "cameras must be a (left, right) pair of device indices, paths, video files or FrameSources; got {got!r}"
 ERR_RESET_FAULT = "cannot start an episode: {reason}. Fix the cause (see docs/real_robot.md), then reset() again"
-ERR_LIMITS = "joint_limits must be 6 (low, high) pairs in rad with low < high; got {got!r}"
-ERR_CONTROL_HZ = "control_hz={value!r} must be a finite number > 0"
 ERR_NOT_CONNECTED = "PiperEnv is not connected: call reset() (or connect()) before step()"
 WARN_STEP_AFTER_END = "step() called after the episode ended ({reason}); call reset()"
 
 QPOS_MARGIN = 0.1
 """rad beyond the joint limits that the arm_qpos observation bounds allow (as in sim_base)."""
 
-DEFAULT_HOME = (0.0, 0.4, -0.6, 0.0, 0.2, 0.0)
-"""Home pose (rad): inside all joint limits, gripper in front of the base."""
 
-
-class PiperEnv(gymnasium.Env):
+class PiperEnv(gymnasium.Env, gymnasium.utils.EzPickle):
     """The real Piper behind the shared sim/real spaces, with a fail-safe watchdog.
 
     Args:
-        can_channel: CAN interface name (``can0``) or virtual channel name.
-        can_bustype: python-can interface, ``socketcan`` on hardware, ``virtual`` in tests/dry runs.
-        cameras: (left, right) tactile cameras: device index, ``/dev/videoN``, a video/.npy file, or
-            a :class:`~tactilereflex_gym.hardware.frames.FrameSource`.
-        tactile_size: (h, w) of the tactile frames the cameras must deliver.
-        policy_tactile_size: smaller (h, w) for the observation (the reflex keeps full resolution).
-        control_hz: control rate; one step per period (paced on a monotonic clock).
-        joint_limits: 6 (low, high) rad; default: the Piper's limits.
-        max_joint_step: largest joint target change per step (rad).
-        stroke_range / effort_range: gripper command limits (m / effort counts).
-        effort_to_force: newtons of grip force per effort count, for ``info["gripper_force_n"]``; the
-            default is the simulator's (``sim.scene.EFFORT_TO_FORCE``, 1200 counts -> 1.2 N); measure
-            yours with a force gauge between the fingers.
-        home_qpos / home_on_reset: where reset() moves the arm (with the gripper open).
-        max_episode_s: episodes truncate after this long.
-        sync_tolerance: left/right frame time difference (s) above which ``info["tactile_sync_ok"]`` is False.
-        strict: raise :class:`SafetyFault` on a fault instead of ending the episode.
+        config: a :class:`PiperConfig` (default: ``PiperConfig()``, ``can0`` and cameras 0 / 1).
         link_factory: builds the hardware link (default :class:`PiperLink`); tests substitute it.
+        **options: :class:`PiperConfig` fields laid over ``config``, so that
+            ``gymnasium.make("TactileReflex/PiperReal-v0", can_channel="can1")`` works.
+
+    A pickled env carries its config only: unpickling builds a new, unconnected env.
     """
 
     metadata = {"render_modes": []}
 
-    def __init__(
-        self,
-        can_channel: str = "can0",
-        can_bustype: str = "socketcan",
-        cameras: Sequence[Any] = (0, 1),
-        tactile_size: tuple[int, int] = (480, 640),
-        policy_tactile_size: tuple[int, int] | None = None,
-        control_hz: float = 12.0,
-        arm_mode: str = "joint",
-        joint_limits: Sequence[tuple[float, float]] | None = None,
-        max_joint_step: float = 0.05,
-        stroke_range: tuple[float, float] = (0.0, STROKE_MAX_M),
-        effort_range: tuple[float, float] = (0.0, EFFORT_MAX),
-        effort_to_force: float = 1.0e-3,
-        home_qpos: Sequence[float] = DEFAULT_HOME,
-        home_on_reset: bool = True,
-        max_episode_s: float = 60.0,
-        sync_tolerance: float = 0.05,
-        strict: bool = False,
-        watchdog: WatchdogConfig | None = None,
-        camera_settings: CameraSettings | None = None,
-        connect_timeout: float = 1.0,
-        speed_percent: int = 30,
-        link_factory: Callable[..., Any] | None = None,
-    ) -> None:
-        if arm_mode != "joint":
-            raise ValueError(ERR_ARM_MODE.format(mode=arm_mode))
-        if not (isinstance(control_hz, (int, float)) and math.isfinite(control_hz) and control_hz > 0):
-            raise ValueError(ERR_CONTROL_HZ.format(value=control_hz))
-        limits = np.asarray(joint_limits if joint_limits is not None else PIPER_JOINT_LIMITS_RAD, float)
-        if limits.shape != (6, 2) or not np.all(np.isfinite(limits)) or not np.all(limits[:, 0] < limits[:, 1]):
-            raise ValueError(ERR_LIMITS.format(got=joint_limits))
-        if not (isinstance(cameras, (tuple, list)) and len(cameras) == 2):
-            raise ValueError(ERR_CAMERAS.format(got=cameras))
-        self.arm_mode = arm_mode
-        self.control_hz = float(control_hz)
+    def __init__(self, config: PiperConfig | None = None, *, link_factory: Callable[..., Any] | None = None,
+                 **options: Any) -> None:
+        cfg = (config or PiperConfig()).replace(**options)
+        gymnasium.utils.EzPickle.__init__(self, cfg, link_factory=link_factory)
+        self.config = cfg
+        limits = np.asarray(cfg.joint_limits, float)
+        self.arm_mode = cfg.arm_mode
+        self.control_hz = cfg.control_hz
         self.period = 1.0 / self.control_hz
         self.joint_limits = limits
-        self.max_joint_step = float(max_joint_step)
-        self.stroke_range = tuple(float(v) for v in stroke_range)
-        self.effort_range = tuple(float(v) for v in effort_range)
-        self.effort_to_force = float(effort_to_force)
-        self.home_qpos = np.clip(np.asarray(home_qpos, float), limits[:, 0], limits[:, 1])
-        self.home_on_reset = bool(home_on_reset)
-        self.max_steps = max(1, int(round(max_episode_s * self.control_hz)))
-        self.strict = bool(strict)
-        self.watchdog_config = watchdog or WatchdogConfig()
-        self.tactile_size = tuple(int(v) for v in tactile_size)
-        self.policy_tactile_size = tuple(int(v) for v in policy_tactile_size) if policy_tactile_size else None
+        self.max_joint_step = float(cfg.max_joint_step)
+        self.stroke_range = cfg.stroke_range
+        self.effort_range = cfg.effort_range
+        self.effort_to_force = float(cfg.effort_to_force)
+        self.home_qpos = np.clip(np.asarray(cfg.home_qpos, float), limits[:, 0], limits[:, 1])
+        self.home_on_reset = bool(cfg.home_on_reset)
+        self.max_steps = max(1, int(round(cfg.max_episode_s * self.control_hz)))
+        self.strict = bool(cfg.strict)
+        self.watchdog_config = cfg.watchdog
+        self.tactile_size = cfg.tactile_size
+        self.policy_tactile_size = cfg.policy_tactile_size
 
         self.gripper_tactile_contract = GripperTactileContract(
             stroke_range=self.stroke_range, effort_range=self.effort_range
@@ -152,12 +104,12 @@ class PiperEnv(gymnasium.Env):
         })
 
         factory = link_factory or PiperLink
-        self.link = factory(channel=can_channel, bustype=can_bustype, connect_timeout=connect_timeout,
-                            speed_percent=speed_percent)
+        self.link = factory(channel=cfg.can_channel, bustype=cfg.can_bustype, connect_timeout=cfg.connect_timeout,
+                            speed_percent=cfg.speed_percent)
         self.cameras = TactilePair(
-            make_frame_source(cameras[0], "left", self.tactile_size, self.watchdog_config, camera_settings),
-            make_frame_source(cameras[1], "right", self.tactile_size, self.watchdog_config, camera_settings),
-            sync_tolerance=sync_tolerance,
+            make_frame_source(cfg.cameras[0], "left", self.tactile_size, self.watchdog_config, cfg.camera_settings),
+            make_frame_source(cfg.cameras[1], "right", self.tactile_size, self.watchdog_config, cfg.camera_settings),
+            sync_tolerance=cfg.sync_tolerance,
         )
         self.supervisor = SafetySupervisor(self.link, self.cameras.health, self.watchdog_config)
         self._connected = False

@@ -50,7 +50,8 @@ def simulated_env(tactile_size: tuple[int, int] = (120, 160), seed: int = 0, fps
     """(PiperEnv, SimulatedPiperNode, SyntheticGraspScene) on a fresh virtual channel; all closed after."""
     import numpy as np
 
-    from tactilereflex_gym.envs.piper_env import DEFAULT_HOME, PiperEnv
+    from tactilereflex_gym.envs.piper_config import DEFAULT_HOME
+    from tactilereflex_gym.envs.piper_env import PiperEnv
     from tactilereflex_gym.hardware.frames import RenderedSource
     from tactilereflex_gym.testing.grasp_scene import SyntheticGraspScene
     from tactilereflex_gym.testing.sim_node import SimulatedPiperNode
