@@ -156,7 +156,7 @@ def main(argv: list[str] | None = None) -> int:
         arm_noise_rad=args.arm_noise_rad,
         arm_noise_tau_s=args.arm_noise_tau_s,
     )
-    ok = sum(e["success"] for e in summary["episodes"])
+    ok = sum(e["success"] is True for e in summary["episodes"])
     print(f"recorded {len(summary['episodes'])} episodes into {args.out}/{args.dataset_id}: "
           f"{ok} successful, {sum(e['deformed'] for e in summary['episodes'])} deformed, "
           f"{sum(e['dropped'] for e in summary['episodes'])} dropped")

@@ -179,7 +179,8 @@ def dataset_arrays(
     """(vector features, tactile or None, env actions, arm_qpos) of the steps of a Minari dataset.
 
     ``only_successful`` keeps the episodes whose last step reports ``is_success`` (imitate the pours
-    that worked, not the demonstrations the reflex could not save). ``features`` that the dataset
+    that worked, not the demonstrations the reflex could not save); an episode whose success the env
+    could not know (``success_known`` False) is stored with ``is_success`` False and left out too. ``features`` that the dataset
     does not observe are left out.
     """
     vecs, tacs, acts, qs = [], [], [], []

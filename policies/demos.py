@@ -25,10 +25,15 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from tactilereflex_gym.contract import episode_success, success_rate
+
 from .learning_env import LearningEnvConfig, make_base_env, wrap_reflex
 from .observations import PolicyObservationWrapper
 
-INFO_KEYS = ("is_success", "deformed", "dropped", "water_poured_ml", "reflex_effort", "reflex_intervened")
+INFO_KEYS = ("is_success", "success_known", "deformed", "dropped", "water_poured_ml", "reflex_effort",
+             "reflex_intervened")
+"""Per-step scalar infos stored with a demonstration; ``success_known`` is False where the env could
+not tell (``is_success`` None, then stored False: an unknown outcome is never cloned as a success)."""
 METADATA_KEY = "tactilereflex"
 
 ERR_DATASET_ID = (
@@ -64,8 +69,10 @@ def _scalar_info(info: dict[str, Any]) -> dict[str, np.ndarray]:
     """The fixed scalar subset of ``info`` stored per step (same keys at reset and every step)."""
     reflex = info.get("reflex") or {}
     sent = reflex.get("sent_cmd") or (np.nan, np.nan)
+    success = episode_success(info)
     return {
-        "is_success": np.bool_(bool(info.get("is_success", False))),
+        "is_success": np.bool_(success is True),
+        "success_known": np.bool_(success is not None),
         "deformed": np.bool_(bool(info.get("deformed", False))),
         "dropped": np.bool_(bool(info.get("dropped", False))),
         "water_poured_ml": np.float32(info.get("water_poured_ml", 0.0) or 0.0),
@@ -226,7 +233,7 @@ def record_demonstrations(
                     "seed": ep_seed,
                     "env_kwargs": kwargs,
                     "steps": steps,
-                    "success": bool(info.get("is_success", False)),
+                    "success": episode_success(info),
                     "deformed": bool(info.get("deformed", False)),
                     "dropped": bool(info.get("dropped", False)),
                 }
@@ -252,7 +259,7 @@ def record_demonstrations(
             "reflex_params": params,
             "arm_noise": {"std_rad": float(arm_noise_rad), "tau_s": float(arm_noise_tau_s)},
             "episodes": episodes,
-            "success_rate": float(np.mean([e["success"] for e in episodes])),
+            "success_rate": success_rate(e["success"] for e in episodes),
         }
         dataset.storage.update_metadata({METADATA_KEY: json.dumps(summary, default=float)})
         collector.close()

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
-import numpy as np
+from tactilereflex_gym.contract import episode_success, success_rate
 
 from .learning_env import LearningEnvConfig, make_deploy_env
 
@@ -14,7 +14,11 @@ ERR_EPISODES = "n_episodes must be a positive integer; got {n!r}"
 def evaluate_policy(
     policy: Any, cfg: LearningEnvConfig, n_episodes: int = 5, seed: int = 0, max_steps: int = 10_000
 ) -> dict[str, Any]:
-    """Success rate, deformations and drops of ``policy`` behind the reflex as ``cfg`` says."""
+    """Success rate, deformations and drops of ``policy`` behind the reflex as ``cfg`` says.
+
+    An episode whose success the env cannot know (``info["is_success"]`` None, a real episode
+    nobody labelled) has ``success`` None; ``success_rate`` is over the known ones (NaN if none),
+    ``unlabelled`` counts the others."""
     if not isinstance(n_episodes, int) or n_episodes < 1:
         raise ValueError(ERR_EPISODES.format(n=n_episodes))
     env = make_deploy_env(cfg)
@@ -33,7 +37,7 @@ def evaluate_policy(
             rows.append(
                 {
                     "seed": seed + ep,
-                    "success": bool(info.get("is_success", False)),
+                    "success": episode_success(info),
                     "deformed": bool(info.get("deformed", False)),
                     "dropped": bool(info.get("dropped", False)),
                     "return": ret,
@@ -48,7 +52,8 @@ def evaluate_policy(
         env.close()
     return {
         "episodes": rows,
-        "success_rate": float(np.mean([r["success"] for r in rows])),
+        "success_rate": success_rate(r["success"] for r in rows),
+        "unlabelled": sum(r["success"] is None for r in rows),
         "deformed": int(sum(r["deformed"] for r in rows)),
         "dropped": int(sum(r["dropped"] for r in rows)),
     }

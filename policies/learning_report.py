@@ -13,11 +13,18 @@ from typing import Any
 
 import numpy as np
 
+from tactilereflex_gym.contract import success_rate
+
 from .safety_stats import EPISODES_CSV
 
 ERR_NOT_A_RUN = "{path} is not a finished training run (no {file}); run examples/train_pour.py --out {path}"
 
 ROLLING_EPISODES = 20
+
+
+def _outcomes(success: np.ndarray) -> list[bool | None]:
+    """The CSV's success column (1 / 0, NaN = unknown) as True / False / None."""
+    return [None if np.isnan(v) else bool(v) for v in success]
 
 
 def load_run(folder: str | Path) -> dict[str, Any]:
@@ -52,8 +59,8 @@ def run_figures(run: dict[str, Any]) -> dict[str, Any]:
         "run": run["name"],
         "episodes": n,
         "timesteps": int(ep["timesteps"][-1]),
-        "success_rate_all": float(ep["success"].mean()),
-        f"success_rate_last_{ROLLING_EPISODES}": float(last.mean()),
+        "success_rate_all": success_rate(_outcomes(ep["success"])),
+        f"success_rate_last_{ROLLING_EPISODES}": success_rate(_outcomes(last)),
         "deformed": int(ep["deformed"].sum()),
         "dropped": int(ep["dropped"].sum()),
         "deformed_or_dropped_episodes": int(bad.sum()),
@@ -66,10 +73,15 @@ def run_figures(run: dict[str, Any]) -> dict[str, Any]:
 
 
 def _rolling(x: np.ndarray, k: int) -> np.ndarray:
-    c = np.cumsum(np.insert(x.astype(float), 0, 0.0))
+    """Success rate over the last ``k`` episodes, of those with a known outcome (NaN = unknown)."""
+    x = x.astype(float)
+    known = ~np.isnan(x)
+    c = np.cumsum(np.insert(np.where(known, x, 0.0), 0, 0.0))
+    m = np.cumsum(np.insert(known.astype(float), 0, 0.0))
     idx = np.arange(1, x.size + 1)
     lo = np.maximum(idx - k, 0)
-    return (c[idx] - c[lo]) / (idx - lo)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return (c[idx] - c[lo]) / (m[idx] - m[lo])
 
 
 def compare_runs(folders: list[str | Path], png: str | Path) -> list[dict[str, Any]]:

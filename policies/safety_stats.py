@@ -9,10 +9,13 @@ learner: the same budget and seeds, with and without the reflex.
 from __future__ import annotations
 
 import csv
+import math
 from pathlib import Path
 from typing import Any
 
 from stable_baselines3.common.callbacks import BaseCallback
+
+from tactilereflex_gym.contract import episode_success, success_rate
 
 EPISODES_CSV = "training_episodes.csv"
 FIELDS = (
@@ -31,10 +34,12 @@ FIELDS = (
 
 
 def episode_row(info: dict[str, Any]) -> dict[str, Any]:
-    """The per-episode fields of a final ``info`` (missing entries read as 0 / False)."""
+    """The per-episode fields of a final ``info`` (missing entries read as 0 / False; an unknown
+    success, ``is_success`` None or missing, as NaN: neither a success nor a failure)."""
     reflex = info.get("reflex") or {}
+    success = episode_success(info)
     return {
-        "success": int(bool(info.get("is_success", False))),
+        "success": math.nan if success is None else int(success),
         "deformed": int(bool(info.get("deformed", False))),
         "dropped": int(bool(info.get("dropped", False))),
         "length": int((info.get("episode") or {}).get("l", 0)),
@@ -85,11 +90,13 @@ class SafetyStatsCallback(BaseCallback):
         """Totals over the run so far."""
         n = len(self.rows)
         dd = sum(r["deformed"] or r["dropped"] for r in self.rows)
+        outcomes = [None if math.isnan(r["success"]) else bool(r["success"]) for r in self.rows]
         return {
             "episodes": n,
-            "successes": sum(r["success"] for r in self.rows),
+            "successes": sum(v is True for v in outcomes),
+            "unlabelled": sum(v is None for v in outcomes),
             "deformed": sum(r["deformed"] for r in self.rows),
             "dropped": sum(r["dropped"] for r in self.rows),
             "deformed_or_dropped_episodes": dd,
-            "success_rate": (sum(r["success"] for r in self.rows) / n) if n else float("nan"),
+            "success_rate": success_rate(outcomes),
         }

@@ -12,13 +12,16 @@ instance:
 Actions are ``[arm command (arm_dim values), stroke position (m), effort (counts)]``.
 
 Every env also states its control rate: ``control_hz``, or ``control_dt`` in seconds (read with
-:func:`control_hz_of`).
+:func:`control_hz_of`), and reports ``info["is_success"]``: True or False when it knows whether the
+task succeeded, None when it cannot know (a real-robot episode nobody labelled). Read it with
+:func:`episode_success` and aggregate with :func:`success_rate`, which keep unknown apart from failure.
 """
 
 from __future__ import annotations
 
 import math
 import numbers
+from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import Any, Protocol, runtime_checkable
 
@@ -104,3 +107,15 @@ def control_hz_of(env: Any, default: float | None = DEFAULT_CONTROL_HZ) -> float
         return None if default is None else float(default)
     return check_control_hz(hz)
 
+
+
+def episode_success(info: dict[str, Any]) -> bool | None:
+    """``info["is_success"]`` as a bool, or None when the env does not know (or does not say)."""
+    value = info.get("is_success")
+    return None if value is None else bool(value)
+
+
+def success_rate(outcomes: Iterable[bool | None]) -> float:
+    """Share of successes among the episodes whose outcome is known; NaN when none is known."""
+    known = [bool(v) for v in outcomes if v is not None]
+    return sum(known) / len(known) if known else math.nan

@@ -59,7 +59,7 @@ def test_reset_step_observation_and_units(no_leaks):
     with simulated_env(policy_tactile_size=(60, 80), watchdog=RELAXED) as (env, node, scene):
         obs, info = env.reset(seed=3)
         assert env.observation_space.contains(obs), {k: (v.dtype, v.shape) for k, v in obs.items()}
-        assert info["is_success"] is True and info["fault"] is None and info["feedback_age_s"] < 0.1
+        assert info["is_success"] is None and info["fault"] is None and info["feedback_age_s"] < 0.1
         np.testing.assert_allclose(obs["arm_qpos"], env.home_qpos, atol=1e-3)
         left, right = env.tactile_frames()
         assert left.shape == (120, 160) and left.dtype == np.uint8

@@ -46,6 +46,7 @@ log = logging.getLogger(__name__)
 ERR_ACTION_SHAPE = "action has shape {got}, expected (8,) = [6 joint targets rad, stroke m, effort counts]"
 ERR_RESET_FAULT = "cannot start an episode: {reason}. Fix the cause (see docs/real_robot.md), then reset() again"
 ERR_NOT_CONNECTED = "PiperEnv is not connected: call reset() (or connect()) before step()"
+ERR_SUCCESS_LABEL = "label_success({value!r}): the label must be True, False or None (unknown)"
 WARN_STEP_AFTER_END = "step() called after the episode ended ({reason}); call reset()"
 
 QPOS_MARGIN = 0.1
@@ -62,6 +63,10 @@ class PiperEnv(gymnasium.Env, gymnasium.utils.EzPickle):
             ``gymnasium.make("TactileReflex/PiperReal-v0", can_channel="can1")`` works.
 
     A pickled env carries its config only: unpickling builds a new, unconnected env.
+
+    Success: the robot cannot tell whether the task succeeded (a fault-free episode may have dropped
+    the object), so ``info["is_success"]`` is None unless someone labels the episode with
+    :meth:`label_success` (an operator's key, a task check); consumers count None as unknown.
     """
 
     metadata = {"render_modes": []}
@@ -121,6 +126,7 @@ class PiperEnv(gymnasium.Env, gymnasium.utils.EzPickle):
         self._last_obs: dict[str, np.ndarray] | None = None
         self._last_clipped: dict = {}
         self._overruns = 0
+        self._success: bool | None = None
 
     # ------------------------------------------------------------------ lifecycle
     def connect(self) -> None:
@@ -177,6 +183,14 @@ class PiperEnv(gymnasium.Env, gymnasium.utils.EzPickle):
     def __exit__(self, *exc) -> None:
         self.close()
 
+    def label_success(self, success: bool | None) -> None:
+        """Label the current episode: ``info["is_success"]`` of this and every later step until the
+        next ``reset()`` is ``success``. Label before the step that ends the episode, so that its
+        final ``info`` (what recorders and evaluations read) carries it; None takes the label back."""
+        if success is not None and not isinstance(success, (bool, np.bool_)):
+            raise ValueError(ERR_SUCCESS_LABEL.format(value=success))
+        self._success = None if success is None else bool(success)
+
     # ------------------------------------------------------------------ contract
     def tactile_frames(self) -> tuple[np.ndarray, np.ndarray]:
         """Latest full-resolution (left, right) uint8 frames."""
@@ -203,6 +217,7 @@ class PiperEnv(gymnasium.Env, gymnasium.utils.EzPickle):
         self._steps = 0
         self._ended = None
         self._overruns = 0
+        self._success = None
         self._t0 = time.monotonic()
         self._next_tick = self._t0 + self.period
         self._wait_tick()
@@ -311,7 +326,7 @@ class PiperEnv(gymnasium.Env, gymnasium.utils.EzPickle):
         frames = self.cameras.health()
         skew = self.cameras.skew()
         return {
-            "is_success": fault is None,
+            "is_success": self._success,
             "time": now - self._t0,
             "step": self._steps,
             "fault": fault.to_dict() if fault is not None else None,
