@@ -241,6 +241,36 @@ def test_theta_c_fallback_is_flagged_not_silent(recorded, tmp_path):
     assert "theta_c rule could not be applied" in paths["comparison"].read_text()
 
 
+def test_theta_c_fallback_is_chosen_by_the_exception_type(recorded, tmp_path, monkeypatch):
+    from tactilereflex_gym.reflex.calibration import ERR_COP_OVERLAP, CopOverlapError
+
+    recording, _, params = recorded
+    real = ph1.calibrate_thresholds
+
+    def failing_once(exc):
+        calls = []
+
+        def fake(rec, **kwargs):
+            calls.append(rec)
+            if len(calls) == 1:
+                raise exc
+            return real(rec, **kwargs)
+        return fake, calls
+
+    # the core's type, whatever its wording: theta_c falls back, the rest is calibrated
+    fake, calls = failing_once(CopOverlapError("release dips within the static CoP noise (reworded)"))
+    monkeypatch.setattr(ph1, "calibrate_thresholds", fake)
+    with pytest.warns(UserWarning, match="kept the base theta_c"):
+        result, _ = ph1.calibrate_and_write(recording, tmp_path / "typed", cup="soft", base=params)
+    assert len(calls) == 2 and "reworded" in result.params.notes["theta_c_fallback"]
+    # another error that merely reads like the overlap message is not a theta_c problem
+    fake, calls = failing_once(ValueError(ERR_COP_OVERLAP.format(noise=-0.1, weakest=-0.05)))
+    monkeypatch.setattr(ph1, "calibrate_thresholds", fake)
+    with pytest.raises(ValueError, match="overlap") as err:
+        ph1.calibrate_and_write(recording, tmp_path / "plain", cup="soft", base=params)
+    assert type(err.value) is ValueError and len(calls) == 1
+
+
 def test_scripted_grasp_approaches_fast_closes_slowly_then_holds():
     class World:
         class spec:  # noqa: N801 - mimics SimWorld.spec

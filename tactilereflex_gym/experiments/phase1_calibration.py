@@ -31,9 +31,9 @@ from tactilereflex_gym.contract import control_hz_of
 from tactilereflex_gym.experiments.common import ERR_UNKNOWN_CUP
 from tactilereflex_gym.reflex import ReflexParams, TactileProxies, write_calibration
 from tactilereflex_gym.reflex.calibration import (
-    ERR_COP_OVERLAP,
     CalibrationRecording,
     CalibrationResult,
+    CopOverlapError,
     Derivation,
     NoiseFloor,
     calibrate_thresholds,
@@ -590,7 +590,7 @@ def calibrate_and_write(
     comparison appended), calibration.png, comparison.md, comparison.png, recording.npz and
     protocol.json (``meta``). Raises the core's ``ValueError`` when the data cannot support a
     threshold (e.g. noise and slip overlap). Only when the load-decrease dips overlap the static
-    CoP noise (``ERR_COP_OVERLAP``) and ``allow_theta_c_fallback`` is set, the other thresholds
+    CoP noise (the core raises :class:`CopOverlapError`) and ``allow_theta_c_fallback`` is set, the other thresholds
     are still calibrated and theta_c keeps the base value, flagged in the report, in
     ``params.notes["theta_c_fallback"]`` and with a warning.
     """
@@ -603,8 +603,8 @@ def calibrate_and_write(
     fallbacks: list[str] = []
     try:
         result = calibrate_thresholds(recording, base=base, **calibrate_kwargs)
-    except ValueError as exc:
-        if not (allow_theta_c_fallback and str(exc).startswith(ERR_COP_OVERLAP.split("{")[0])):
+    except CopOverlapError as exc:
+        if not allow_theta_c_fallback:
             raise
         # theta_c alone cannot be placed: calibrate the rest and keep the base theta_c, saying so
         warnings.warn(WARN_THETA_C_FALLBACK.format(reason=exc), stacklevel=2)

@@ -78,6 +78,11 @@ MIN_STATIC = 100
 """Fewest in-contact static frames accepted (P99.9 from fewer is just the maximum)."""
 
 
+class CopOverlapError(ValueError):
+    """theta_c alone cannot be placed: the load-decrease dips overlap the static-hold CoP noise
+    (:data:`ERR_COP_OVERLAP`). The other thresholds may still be derivable without the releases."""
+
+
 # ---------------------------------------------------------------------- noise floor
 @dataclass(frozen=True)
 class NoiseFloor:
@@ -552,7 +557,7 @@ def calibrate_thresholds(
         noise_c = min(percentile(static_dcy, 0.1, "theta_c noise"), 0.0)
         weakest_dip = max(dips)
         if not weakest_dip < noise_c:
-            raise ValueError(ERR_COP_OVERLAP.format(noise=noise_c, weakest=weakest_dip))
+            raise CopOverlapError(ERR_COP_OVERLAP.format(noise=noise_c, weakest=weakest_dip))
         theta_c = _place(weakest_dip, noise_c, release_placement)
         der["theta_c"] = Derivation(
             "theta_c", theta_c,
