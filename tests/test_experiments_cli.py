@@ -33,3 +33,15 @@ def test_bad_trials_exit_2(tmp_path, capsys):
     ReflexParams(source="test").save(params)
     assert main(["pour", "--trials", "0", "--out", str(tmp_path), "--params", str(params)]) == 2
     assert "--trials must be a positive integer" in capsys.readouterr().err
+
+
+def test_every_subcommand_is_a_shipped_module():
+    import importlib
+
+    from tactilereflex_gym.cli import SUBCOMMANDS
+
+    parser = build_parser()
+    registered = set(parser._subparsers._group_actions[0].choices)
+    assert registered == set(SUBCOMMANDS)
+    for name in SUBCOMMANDS:
+        assert callable(importlib.import_module(f"tactilereflex_gym.cli.{name}").add_parser)

@@ -1,7 +1,7 @@
 """`tactilereflex` command line: one module per sub-command in this package.
 
 Each sub-command module defines ``add_parser(subparsers)`` (registering its parser and setting
-``func``) so that the features can be developed and imported independently.
+``func``); every name in :data:`SUBCOMMANDS` is a module here.
 """
 
 from __future__ import annotations
@@ -11,20 +11,14 @@ import importlib
 import os
 import sys
 
-SUBCOMMANDS = ("demo", "calibrate", "ablation", "pour", "real", "bench")
+SUBCOMMANDS = ("demo", "calibrate", "ablation", "pour", "real")
 
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="tactilereflex", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
     for name in SUBCOMMANDS:
-        try:
-            module = importlib.import_module(f"tactilereflex_gym.cli.{name}")
-        except ModuleNotFoundError as exc:
-            if exc.name == f"tactilereflex_gym.cli.{name}":
-                continue  # sub-command not shipped in this build
-            raise
-        module.add_parser(sub)
+        importlib.import_module(f"tactilereflex_gym.cli.{name}").add_parser(sub)
     return parser
 
 
