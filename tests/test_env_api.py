@@ -181,3 +181,24 @@ def test_ee_delta_action_space_is_bounded_per_step():
     env = PourEnv(tactile=None, arm_mode="ee_delta")
     assert np.allclose(env.action_space.high[:3], sb.EE_MAX_LIN)
     assert np.allclose(env.action_space.high[3:6], sb.EE_MAX_ANG)
+
+
+def test_demo_replay_samples_the_trajectory_once(monkeypatch):
+    env = PourEnv(tactile=None)
+    ref = env.demo_trajectory()
+    n = ref["t"].size
+    expected = [np.concatenate([ref["q"][k], [ref["stroke"][k], ref["effort"][k]]]).astype(np.float32)
+                for k in (0, 1, n // 2, n - 1, n - 1)]
+    calls = []
+    real_interp = np.interp
+    monkeypatch.setattr(np, "interp", lambda *a, **kw: calls.append(1) or real_interp(*a, **kw))
+    actions = [env.demo_action(k) for k in range(n + 50)]  # the README's replay loop, and past the end
+    assert len(calls) <= 6, f"the demonstration was resampled {len(calls) // 6} times for {n + 50} actions"
+    for got, want in zip([actions[k] for k in (0, 1, n // 2, n - 1, n + 49)], expected, strict=True):
+        assert got.dtype == np.float32 and np.array_equal(got, want)  # same actions as before, bit for bit
+    actions[0][:] = 0.0
+    assert np.array_equal(env.demo_action(0), expected[0])  # callers get copies
+    d = env.demo_trajectory()
+    d["q"][:] = 0.0
+    assert np.array_equal(env.demo_trajectory()["q"], ref["q"])
+    env.close()

@@ -44,20 +44,31 @@ class PourEnv(TactileReflexSimEnv):
     def demo_trajectory(self) -> dict:
         """Demonstration sampled at this env's control rate: ``t`` (s), ``q`` (N, 6) joint targets,
         ``grasp`` (N,) bool intent, ``stroke`` / ``effort`` (N,) a plain gripper command for replay
-        without the reflex, ``phase`` (N,) labels."""
-        demo = _load_demo()
-        t_src = demo["t"] / self.speed
-        t = np.arange(0.0, t_src[-1] + 1e-9, self.control_dt)
-        idx = np.clip(np.searchsorted(t_src, t, side="right") - 1, 0, t_src.size - 1)
-        q = np.stack([np.interp(t, t_src, demo["q"][:, j]) for j in range(6)], axis=1)
-        return {"t": t, "q": q, "grasp": demo["grasp"][idx], "stroke": demo["stroke"][idx],
-                "effort": demo["effort"][idx], "phase": demo["phase"][idx]}
+        without the reflex, ``phase`` (N,) labels (copies: the caller may change them)."""
+        demo, _ = self._sampled_demo()
+        return {k: v.copy() for k, v in demo.items()}
 
     def demo_action(self, k: int) -> np.ndarray:
-        """Action ``k`` of the plain demonstration replay (joint mode)."""
-        d = self.demo_trajectory()
-        k = min(k, d["t"].size - 1)
-        return np.concatenate([d["q"][k], [d["stroke"][k], d["effort"][k]]]).astype(np.float32)
+        """Action ``k`` of the plain demonstration replay (joint mode); the last one after the end."""
+        _, actions = self._sampled_demo()
+        return actions[min(k, len(actions) - 1)].copy()
+
+    def _sampled_demo(self) -> tuple[dict, np.ndarray]:
+        """The demonstration at this env's speed and control rate, and its (N, 8) replay actions,
+        sampled once per (speed, control period): replaying it step by step stays linear."""
+        key = (self.speed, self.control_dt)
+        cached = getattr(self, "_demo_cache", None)
+        if cached is None or cached[0] != key:
+            demo = _load_demo()
+            t_src = demo["t"] / self.speed
+            t = np.arange(0.0, t_src[-1] + 1e-9, self.control_dt)
+            idx = np.clip(np.searchsorted(t_src, t, side="right") - 1, 0, t_src.size - 1)
+            q = np.stack([np.interp(t, t_src, demo["q"][:, j]) for j in range(6)], axis=1)
+            sampled = {"t": t, "q": q, "grasp": demo["grasp"][idx], "stroke": demo["stroke"][idx],
+                       "effort": demo["effort"][idx], "phase": demo["phase"][idx]}
+            actions = np.concatenate([q, sampled["stroke"][:, None], sampled["effort"][:, None]], axis=1)
+            cached = self._demo_cache = (key, sampled, actions.astype(np.float32))
+        return cached[1], cached[2]
 
     def timeline(self):
         if getattr(self, "_timeline", None) is None:
