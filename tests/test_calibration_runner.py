@@ -302,3 +302,27 @@ def test_scripted_grasp_approaches_fast_closes_slowly_then_holds():
     assert held == pytest.approx(0.057 - grasp.squeeze_m) and grasp.hold_age == 0
     env.stroke = 0.050
     assert grasp(env, dual)[6] == held                                 # the hold command stays put
+
+
+def test_sim_parts_uses_the_public_handles():
+    class Sensor:  # any object with render(data): not necessarily a TactileSensorModel
+        def render(self, data):
+            return data
+
+    world = types.SimpleNamespace(data=object())
+    env = types.SimpleNamespace(sensor=Sensor(), world=world)
+    env.unwrapped = env
+    sensor, data = ph1._sim_parts(env)
+    assert sensor is env.sensor and data is world.data
+    bare = types.SimpleNamespace()
+    bare.unwrapped = bare
+    assert ph1._sim_parts(bare) == (None, None)
+
+
+def test_sim_parts_of_the_registered_env():
+    import gymnasium
+
+    env = gymnasium.make("TactileReflex/CalibrationProtocol-v0", tactile=TactileConfig(width=64, height=48))
+    sensor, data = ph1._sim_parts(env)
+    assert sensor is env.unwrapped.sensor and data is env.unwrapped.world.data
+    env.close()

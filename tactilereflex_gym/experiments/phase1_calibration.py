@@ -192,20 +192,13 @@ class SimProtocolStats:
 
 
 def _sim_parts(env) -> tuple[Any, Any]:
-    """(TactileSensorModel, MjData) of a MuJoCo env, for extra no-contact renders at reset."""
-    from tactilereflex_gym.sim.tactile import TactileSensorModel
-
+    """(tactile sensor model, MjData) of a MuJoCo env, for extra no-contact renders at reset: its
+    public ``sensor`` and ``data`` (or ``world.data``) handles; None for what the env lacks."""
     u = env.unwrapped
-    sensor = data = None
-    for holder in (u, getattr(u, "world", None)):
-        if holder is None:
-            continue
-        for v in vars(holder).values():
-            if sensor is None and isinstance(v, TactileSensorModel):
-                sensor = v
-            if data is None and type(v).__name__ == "MjData":
-                data = v
-    return sensor, data
+    data = getattr(u, "data", None)
+    if data is None:
+        data = getattr(getattr(u, "world", None), "data", None)
+    return getattr(u, "sensor", None), data
 
 
 class ScriptedGrasp:
