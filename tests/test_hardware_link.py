@@ -132,3 +132,36 @@ def test_safe_hold_without_any_gripper_knowledge_commands_nothing(node_link):
     assert np.isnan(stroke)
     time.sleep(0.1)
     assert node.snapshot().n_gripper_cmds == n  # nothing sent: no invented opening to squeeze to
+
+
+def test_sdk_internals_of_the_installed_piper_sdk(no_leaks):
+    """shutdown_sdk reads piper_sdk's private members: the installed version must still have them."""
+    from piper_sdk import C_PiperInterface_V2
+
+    from tactilereflex_gym.hardware.piper_link import (
+        ERR_SDK_INTERNALS,
+        PIPER_SDK_TESTED,
+        installed_sdk_version,
+        missing_sdk_internals,
+        shutdown_sdk,
+    )
+
+    ch = unique_channel("internals")
+    sdk = C_PiperInterface_V2(ch, judge_flag=False, can_auto_init=False)
+    try:
+        assert missing_sdk_internals(sdk) == [], ERR_SDK_INTERNALS.format(
+            version=installed_sdk_version(), missing=missing_sdk_internals(sdk), tested=PIPER_SDK_TESTED)
+    finally:
+        shutdown_sdk(sdk, ch)  # threads never started: still safe, and the singleton is gone
+    assert ch not in sdk_singletons()
+    assert installed_sdk_version() == PIPER_SDK_TESTED  # a new piper_sdk: re-check shutdown_sdk, then bump
+
+
+def test_link_refuses_an_sdk_without_the_internals(monkeypatch):
+    from tactilereflex_gym.hardware import piper_link
+
+    monkeypatch.setattr(piper_link, "missing_sdk_internals", lambda sdk: ["can_deal_th"])
+    ch = unique_channel("old-sdk")
+    with pytest.raises(RuntimeError, match="lacks can_deal_th"):
+        PiperLink(ch, "virtual").connect()
+    assert ch not in sdk_singletons()

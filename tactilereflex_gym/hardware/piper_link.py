@@ -1,11 +1,12 @@
 """The Piper behind one small class: ``piper_sdk`` V2 on python-can, with liveness on a monotonic clock.
 
 :class:`PiperLink` is the only code that talks to the SDK. Tests may replace it by any object with
-the same methods. Facts that shape it (see DESIGN.md, "Piper over CAN"):
+the same methods. Facts about piper_sdk 0.6.2 that shape it:
 
 * the SDK keeps one singleton per channel name; :meth:`PiperLink.disconnect` removes it;
 * ``DisconnectPort`` leaves the monitor and FPS threads running and, on a quiet bus, the read thread
-  blocked in ``recv()``; the link stops and joins all three;
+  blocked in ``recv()``; the link stops and joins all three (:func:`shutdown_sdk`, the one function
+  that touches the SDK's private members);
 * ``isOk()`` is useless on virtual buses, so liveness is the age of the last well-formed joint and
   gripper feedback frame, stamped with ``time.monotonic()`` by a tap on the SDK's receive callback;
 * the SDK raises on float or out-of-range effort and silently drops out-of-range feedback, so all
@@ -14,6 +15,7 @@ the same methods. Facts that shape it (see DESIGN.md, "Piper over CAN"):
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import math
 import threading
@@ -128,12 +130,18 @@ class PiperLink:
 
         log.info("connecting to Piper on %s (%s)", self.channel, self.bustype)
         sdk = C_PiperInterface_V2(self.channel, judge_flag=False, can_auto_init=False)
+        missing = missing_sdk_internals(sdk)
+        if missing:  # before any thread starts: without these members disconnect() would leak them
+            with contextlib.suppress(Exception):  # best effort: forget the singleton
+                shutdown_sdk(sdk, self.channel)
+            raise RuntimeError(ERR_SDK_INTERNALS.format(version=installed_sdk_version(), missing=", ".join(missing),
+                                                        tested=PIPER_SDK_TESTED))
         try:
             with warnings.catch_warnings():
                 warnings.filterwarnings("ignore", message=_BUSTYPE_WARNING, category=DeprecationWarning)
                 sdk.CreateCanBus(self.channel, bustype=self.bustype, judge_flag=self.judge_flag)
         except Exception as exc:  # noqa: BLE001 - the SDK wraps everything in ConnectionError
-            _drop_singleton(sdk, self.channel)
+            shutdown_sdk(sdk, self.channel)
             raise ConnectionError(
                 ERR_CAN_OPEN.format(channel=self.channel, bustype=self.bustype,
                                     reason=str(exc.__cause__ or exc.__context__ or exc).rstrip("."))
@@ -141,7 +149,7 @@ class PiperLink:
         wrapper = sdk.GetCanBus()
         if wrapper is None or getattr(wrapper, "recv_bus", None) is None or getattr(wrapper, "send_bus", None) is None:
             # C_STD_CAN.Init swallows can.CanError and leaves bus=None; ConnectPort would then spin
-            _drop_singleton(sdk, self.channel)
+            shutdown_sdk(sdk, self.channel)
             raise ConnectionError(
                 ERR_CAN_OPEN.format(channel=self.channel, bustype=self.bustype, reason="python-can could not open it")
             )
@@ -212,7 +220,7 @@ class PiperLink:
         if sdk is None:
             return
         log.info("disconnecting from Piper on %s", self.channel)
-        _shutdown_sdk(sdk, self.channel)
+        shutdown_sdk(sdk, self.channel)
 
     def __enter__(self) -> PiperLink:
         self.connect()
@@ -358,19 +366,57 @@ def _plausible(arb: int, data: bytes) -> bool:
     return True
 
 
-def _drop_singleton(sdk, channel: str) -> None:
-    with type(sdk)._lock:
-        if type(sdk)._instances.get(channel) is sdk:
-            del type(sdk)._instances[channel]
+PIPER_SDK_TESTED = "0.6.2"
+"""piper_sdk version whose internals :func:`shutdown_sdk` relies on (tests/test_hardware_link.py checks
+that the installed one still has them)."""
+SDK_PRIVATE_MEMBERS = ("read_can_stop_event", "can_deal_th", "can_monitor_stop_event", "can_monitor_th",
+                       "fps_counter")
+"""Name-mangled members of ``C_PiperInterface_V2`` that :func:`shutdown_sdk` reads, besides its class-level
+singleton registry ``_instances`` / ``_lock``."""
+ERR_SDK_INTERNALS = (
+    "piper_sdk {version}: C_PiperInterface_V2 lacks {missing}, which the link needs to stop the SDK's threads "
+    "(tested with piper_sdk {tested}); install piper_sdk=={tested} or update tactilereflex_gym/hardware/piper_link.py"
+)
 
 
-def _shutdown_sdk(sdk, channel: str, timeout: float = 1.0) -> None:
-    """Stop every thread the SDK started for ``sdk`` and forget its singleton."""
-    prefix = "_C_PiperInterface_V2__"
+def installed_sdk_version() -> str:
+    """Version of the installed piper_sdk distribution ("unknown" when it is not installed as one)."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("piper_sdk")
+    except PackageNotFoundError:
+        return "unknown"
+
+
+def _sdk_private(sdk, name: str):
+    return getattr(sdk, "_C_PiperInterface_V2__" + name, None)
+
+
+def missing_sdk_internals(sdk) -> list[str]:
+    """The members :func:`shutdown_sdk` needs that this piper_sdk instance lacks (empty when all are there)."""
+    cls = type(sdk)
+    missing = [name for name in SDK_PRIVATE_MEMBERS if not hasattr(sdk, "_C_PiperInterface_V2__" + name)]
+    missing += [name for name in ("_instances", "_lock") if not hasattr(cls, name)]
+    return missing
+
+
+def shutdown_sdk(sdk, channel: str, timeout: float = 1.0) -> None:
+    """Stop every thread piper_sdk started for ``sdk``, close its bus and forget its singleton.
+
+    The only code that reaches into piper_sdk's private members (:data:`SDK_PRIVATE_MEMBERS`, tested
+    with :data:`PIPER_SDK_TESTED`). Why: ``DisconnectPort`` (0.6.2) sets the read thread's stop event
+    but never joins it (it checks ``hasattr(self, 'can_deal_th')``, a name that does not exist), never
+    stops the CAN monitor thread nor the FPS counter thread, and the SDK keeps one instance per channel
+    name in ``C_PiperInterface_V2._instances`` forever, so the next connect on that channel would get
+    the stopped instance back. Safe to call on an instance whose threads never started.
+    """
     wrapper = sdk.GetCanBus()
     bus = getattr(wrapper, "recv_bus", None)
-    getattr(sdk, prefix + "read_can_stop_event").set()
-    reader = getattr(sdk, prefix + "can_deal_th", None)
+    stop_read = _sdk_private(sdk, "read_can_stop_event")
+    if stop_read is not None:
+        stop_read.set()
+    reader = _sdk_private(sdk, "can_deal_th")
     queue = getattr(bus, "queue", None)
     if reader is not None and reader.is_alive() and queue is not None:
         # virtual bus: wake the reader blocked in recv(timeout=1 s) so that it sees the stop event now
@@ -383,14 +429,19 @@ def _shutdown_sdk(sdk, channel: str, timeout: float = 1.0) -> None:
         log.exception("DisconnectPort failed on %s", channel)
     if reader is not None and reader.is_alive():
         reader.join(timeout)  # socketcan: closing the socket ends the blocked recv
-    getattr(sdk, prefix + "can_monitor_stop_event").set()
-    monitor = getattr(sdk, prefix + "can_monitor_th", None)
+    stop_monitor = _sdk_private(sdk, "can_monitor_stop_event")
+    if stop_monitor is not None:
+        stop_monitor.set()
+    monitor = _sdk_private(sdk, "can_monitor_th")
     if monitor is not None:
         monitor.join(timeout)
-    fps = getattr(sdk, prefix + "fps_counter", None)
+    fps = _sdk_private(sdk, "fps_counter")
     if fps is not None:
         fps.stop()
     for name, th in (("read", reader), ("monitor", monitor)):
         if th is not None and th.is_alive():
             log.warning("piper_sdk %s thread on %s did not stop", name, channel)
-    _drop_singleton(sdk, channel)
+    cls = type(sdk)
+    with cls._lock:
+        if cls._instances.get(channel) is sdk:
+            del cls._instances[channel]
