@@ -3,7 +3,8 @@
 A person is guided through the protocol of paper Sec. III-C / Phase 1 while the robot holds:
 
 1. no contact (``noise_s``): the noise floor tau and n_min per sensor;
-2. closing onto the object on its support at the holding effort (contact onsets -> f_stop);
+2. closing onto the object on its support at the reflex's closing effort e_init (contact onsets ->
+   f_stop, which the reflex's CLOSING at e_init must reach), then squeezing to the holding effort;
 3. static hold (``static_s``, paper ~2 min) with a live proxy readout (-> theta_q, f_lim, theta_s noise);
 4. ``unloads`` times: the person removes the support at the prompt (weight transfer -> slip events;
    the ``slip_window_s`` after each removal is labelled slip) and puts it back;
@@ -76,7 +77,8 @@ class ProtocolConfig:
     presses: int = 2
     press_window_s: float = 1.5
     effort: float | None = None
-    """Holding effort (counts); default the base parameters' e_init."""
+    """Holding effort of the static hold (counts; -> f_lim); default the base parameters' e_init. The
+    gripper closes at the lower of this and e_init, the effort the reflex closes with."""
     close_timeout_s: float = 20.0
     settle_s: float = 0.5
     """Time after the stall before the static hold starts (recorded as 'settle')."""
@@ -121,6 +123,9 @@ def record_protocol(env, base: ReflexParams, prompter: Prompter, cfg: ProtocolCo
 
     cfg = cfg or ProtocolConfig()
     effort = float(cfg.effort if cfg.effort is not None else base.e_init)
+    # f_stop is the weakest contact onset: record the onsets at the effort the reflex's CLOSING uses,
+    # or a hold above e_init would give an f_stop that closing at e_init never reaches
+    close_effort = min(effort, float(base.e_init))
     home = env.home_qpos
     grip = {"stroke": env.stroke_range[1], "effort": 0.0}
 
@@ -145,23 +150,25 @@ def record_protocol(env, base: ReflexParams, prompter: Prompter, cfg: ProtocolCo
 
         # 2. closing onto the object on its support
         prompter.ask("place_object", "Step 2/5: place the object ON ITS SUPPORT between the fingers, centred on "
-                     f"both gels. The gripper will then close slowly at effort {effort:.0f} and hold.")
+                     f"both gels. The gripper will then close slowly at effort {close_effort:.0f} and hold"
+                     + (f" at {effort:.0f}." if effort > close_effort else "."))
         sess.episode += 1
         stroke = float(env.gripper_state()[0])
         t0 = time.monotonic()
         while True:
             stroke = max(stroke - base.close_step, env.stroke_range[0])
-            grip.update(stroke=stroke, effort=effort)
+            grip.update(stroke=stroke, effort=close_effort)
             sess.step("closing")
             measured_e = env.gripper_state()[1]
-            if measured_e >= 0.8 * effort:
+            if measured_e >= 0.8 * close_effort:
                 break
             if time.monotonic() - t0 > cfg.close_timeout_s:
-                raise RuntimeError(ERR_NO_STALL.format(timeout=cfg.close_timeout_s, effort=measured_e, cmd=effort,
-                                                       stroke=env.stroke_range[1] * 1000))
-        grip["stroke"] = float(env.gripper_state()[0])
+                raise RuntimeError(ERR_NO_STALL.format(timeout=cfg.close_timeout_s, effort=measured_e,
+                                                       cmd=close_effort, stroke=env.stroke_range[1] * 1000))
+        grip.update(stroke=float(env.gripper_state()[0]), effort=effort)
         say(f"holding at {grip['stroke'] * 1000:.1f} mm, effort {effort:.0f}")
-        # the gel keeps indenting for a moment after the stall: not part of the static statistics
+        # the gel keeps indenting for a moment after the stall (and the squeeze up to the holding
+        # effort): not part of the static statistics
         sess.run(cfg.settle_s, "settle", "settle")
 
         # 3. static hold
