@@ -6,7 +6,7 @@ PIP    := $(VENV)/bin/pip
 STAMP  := $(VENV)/.installed
 export MUJOCO_GL ?= egl
 
-.PHONY: install demo test test-fast test-slow lint-imports bench clean
+.PHONY: install demo test test-fast test-slow lint-imports bench dry-run-calibration clean
 
 $(STAMP): pyproject.toml
 	@# Headless GL for MuJoCo's scene camera (EGL from Mesa); skipped when already present.
@@ -41,6 +41,14 @@ LAYERS := build/layers
 lint-imports: $(STAMP)
 	rm -rf $(LAYERS) && $(PIP) install -q --no-deps --no-compile --target $(LAYERS) .
 	cd $(LAYERS) && PYTHONPATH=. $(abspath $(VENV))/bin/lint-imports --no-cache $(CURDIR)/pyproject.toml
+
+# The dry run's shipped calibration: the real-robot protocol (tactilereflex calibrate --real) on the
+# simulated Piper at the dry run's 160x120 frames, holding at twice e_init as the simulated protocol
+# holds the soft cup (~3 min; the production watchdog may stop it on a busy machine: run it again).
+DRY_RUN_CALIBRATION := build/dry_run_calibration
+dry-run-calibration: $(STAMP)
+	$(PY) -m tactilereflex_gym.cli calibrate --real --dry-run --effort 2400 --out $(DRY_RUN_CALIBRATION)
+	cp $(DRY_RUN_CALIBRATION)/params.json tactilereflex_gym/data/calibrated_dry_run_160x120.json
 
 bench: $(STAMP)
 	for b in benchmarks/bench_*.py; do $(PY) $$b || exit 1; done

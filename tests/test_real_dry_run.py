@@ -47,14 +47,14 @@ def test_cli_dry_run_exit_code(no_leaks, capsys):
 def test_real_cli_refuses_to_move_without_yes(capsys):
     from tactilereflex_gym.cli import main
 
-    assert main(["real"]) == 2
+    assert main(["real", "--preset", "soft"]) == 2  # parameters chosen, the motion not confirmed
     assert "--yes" in capsys.readouterr().out
 
 
 def test_calibration_protocol_with_scripted_prompts(no_leaks, tmp_path):
     seen = []
     protocol = ProtocolConfig(static_s=4.5, unloads=2, presses=1, noise_s=1.0, unload_window_s=1.0,
-                              press_window_s=1.0)
+                              press_window_s=1.0, effort=2000.0)
     with pytest.warns(UserWarning, match="record longer"):  # few samples for P99.9: the core says so
         assert run_real_calibration(RELAXED.replace(control_hz=24.0), protocol, tmp_path, dry_run=True,
                                     say=seen.append) == 0
@@ -66,3 +66,18 @@ def test_calibration_protocol_with_scripted_prompts(no_leaks, tmp_path):
     text = "\n".join(seen)
     assert "static hold" in text and "Fn L/R" in text  # progress with live proxy readout
     assert "REMOVE the support" in text and "[dry run: done automatically]" in text
+    # closes at the reflex's closing effort (the f_stop onsets), holds at the holding effort (f_lim)
+    assert "close slowly at effort 1200 and hold at 2000" in text and "effort 2000" in text
+
+
+
+def test_dry_run_gives_no_resolution_warning(no_leaks):
+    import warnings
+
+    from tactilereflex_gym.reflex.proxies import WARN_RESOLUTION
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")  # the project's pytest filters hide this warning elsewhere
+        run_dry_run(RELAXED, duration_s=1.0, lift_s=0.8, say=lambda s: None)
+    prefix = WARN_RESOLUTION.split("{")[0]
+    assert not [w for w in caught if str(w.message).startswith(prefix)]

@@ -13,6 +13,8 @@ import uuid
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -28,6 +30,14 @@ log = logging.getLogger(__name__)
 
 DRY_RUN_CONFIG = PiperConfig(tactile_size=DRY_RUN_RESOLUTION[::-1])
 """The dry run's robot: the defaults at the synthetic sensors' frame size (CAN and cameras are replaced)."""
+DRY_RUN_PARAMS = f"calibrated_dry_run_{DRY_RUN_RESOLUTION[0]}x{DRY_RUN_RESOLUTION[1]}.json"
+"""Shipped calibration of the dry run's synthetic sensors (``tactilereflex_gym/data``), written by the
+real-robot protocol on the simulated Piper at the dry run's frame size: ``make dry-run-calibration``."""
+
+
+def dry_run_params_path() -> Path:
+    """Path of the shipped dry-run calibration (:data:`DRY_RUN_PARAMS`)."""
+    return Path(str(resources.files("tactilereflex_gym") / "data" / DRY_RUN_PARAMS))
 
 
 @contextmanager
@@ -141,7 +151,7 @@ def run_grasp_session(
 def run_dry_run(
     config: PiperConfig = DRY_RUN_CONFIG,
     duration_s: float = 5.0,
-    params: Any = "soft",
+    params: Any = None,
     reflex: bool = True,
     seed: int = 0,
     grasp_s: float = 0.4,
@@ -151,9 +161,15 @@ def run_dry_run(
     say: Callable[[str], None] = print,
 ) -> DryRunReport:
     """Run one scripted grasp-and-hold session of ``duration_s`` on the simulated Piper made from
-    ``config`` (its CAN channel and cameras are replaced); returns what happened."""
+    ``config`` (its CAN channel and cameras are replaced); returns what happened.
+
+    ``params``: anything the wrapper takes; None is the shipped dry-run calibration, made at
+    :data:`~tactilereflex_gym.apps.real_options.DRY_RUN_RESOLUTION`.
+    """
     from tactilereflex_gym.wrappers import TactileReflexWrapper
 
+    if params is None:
+        params = dry_run_params_path()
     h, w = config.tactile_size
     with simulated_piper(config.replace(max_episode_s=duration_s), mass_kg=mass_kg, seed=seed) as (env, scene):
         wrapped = TactileReflexWrapper(env, params=params, enabled=reflex)
