@@ -214,7 +214,7 @@ def test_cli_real_delegates_to_the_hardware_module(monkeypatch, tmp_path):
 
     fake.run_real_calibration = run_real_calibration
     fake.protocol_from_args = lambda args: ("protocol", args.episodes)
-    fake.add_real_calibration_args = lambda parser: None
+    fake.add_real_calibration_args = lambda parser: parser.add_argument("--base-params", default=None)
     monkeypatch.setitem(sys.modules, "tactilereflex_gym.apps.real_calibration", fake)
     rc = cli_main(["calibrate", "--real", "--cup", "soft", "--out", str(tmp_path), "--can-channel", "can1",
                    "--cameras", "2", "3", "--episodes", "4"])
