@@ -21,8 +21,9 @@ import sys
 
 import numpy as np
 
+from tactilereflex_gym.contract import control_hz_of
 from tactilereflex_gym.policies.demos import record_demonstrations
-from tactilereflex_gym.policies.demos_source import control_hz_of, demo_trajectory_of, mujoco_model_data
+from tactilereflex_gym.policies.demos_source import demo_trajectory_of, mujoco_model_data
 from tactilereflex_gym.policies.learning_env import STUB_ENV_ID, LearningEnvConfig, make_base_env
 from tactilereflex_gym.policies.trajectory import JointTrajectory, TrajectoryPolicy
 from tactilereflex_gym.sim.conventions import TARGET_BODY
@@ -155,7 +156,7 @@ def main(argv: list[str] | None = None) -> int:
         arm_noise_rad=args.arm_noise_rad,
         arm_noise_tau_s=args.arm_noise_tau_s,
     )
-    ok = sum(e["success"] for e in summary["episodes"])
+    ok = sum(e["success"] is True for e in summary["episodes"])
     print(f"recorded {len(summary['episodes'])} episodes into {args.out}/{args.dataset_id}: "
           f"{ok} successful, {sum(e['deformed'] for e in summary['episodes'])} deformed, "
           f"{sum(e['dropped'] for e in summary['episodes'])} dropped")

@@ -208,16 +208,18 @@ def test_cli_real_delegates_to_the_hardware_module(monkeypatch, tmp_path):
     seen = {}
     fake = types.ModuleType("tactilereflex_gym.apps.real_calibration")
 
-    def run_real_calibration(args):
-        seen.update(vars(args))
+    def run_real_calibration(robot, protocol, out, **kwargs):
+        seen.update(robot=robot, protocol=protocol, out=out, **kwargs)
         return 0
 
     fake.run_real_calibration = run_real_calibration
-    fake.add_real_calibration_args = lambda parser: None
+    fake.protocol_from_args = lambda args: ("protocol", args.episodes)
+    fake.add_real_calibration_args = lambda parser: parser.add_argument("--base-params", default=None)
     monkeypatch.setitem(sys.modules, "tactilereflex_gym.apps.real_calibration", fake)
     rc = cli_main(["calibrate", "--real", "--cup", "soft", "--out", str(tmp_path), "--can-channel", "can1",
-                   "--cameras", "2", "3"])
-    assert rc == 0 and seen["can_channel"] == "can1" and seen["cameras"] == ["2", "3"]
+                   "--cameras", "2", "3", "--episodes", "4"])
+    assert rc == 0 and seen["robot"].can_channel == "can1" and seen["robot"].cameras == ("2", "3")
+    assert seen["protocol"] == ("protocol", 4) and seen["cup"] == "soft" and not seen["dry_run"]
 
 
 def test_theta_c_fallback_is_flagged_not_silent(recorded, tmp_path):
@@ -237,6 +239,36 @@ def test_theta_c_fallback_is_flagged_not_silent(recorded, tmp_path):
     assert not result.derivations["theta_c"].derived
     assert "theta_c_fallback" in ReflexParams.load(paths["params"]).notes
     assert "theta_c rule could not be applied" in paths["comparison"].read_text()
+
+
+def test_theta_c_fallback_is_chosen_by_the_exception_type(recorded, tmp_path, monkeypatch):
+    from tactilereflex_gym.reflex.calibration import ERR_COP_OVERLAP, CopOverlapError
+
+    recording, _, params = recorded
+    real = ph1.calibrate_thresholds
+
+    def failing_once(exc):
+        calls = []
+
+        def fake(rec, **kwargs):
+            calls.append(rec)
+            if len(calls) == 1:
+                raise exc
+            return real(rec, **kwargs)
+        return fake, calls
+
+    # the core's type, whatever its wording: theta_c falls back, the rest is calibrated
+    fake, calls = failing_once(CopOverlapError("release dips within the static CoP noise (reworded)"))
+    monkeypatch.setattr(ph1, "calibrate_thresholds", fake)
+    with pytest.warns(UserWarning, match="kept the base theta_c"):
+        result, _ = ph1.calibrate_and_write(recording, tmp_path / "typed", cup="soft", base=params)
+    assert len(calls) == 2 and "reworded" in result.params.notes["theta_c_fallback"]
+    # another error that merely reads like the overlap message is not a theta_c problem
+    fake, calls = failing_once(ValueError(ERR_COP_OVERLAP.format(noise=-0.1, weakest=-0.05)))
+    monkeypatch.setattr(ph1, "calibrate_thresholds", fake)
+    with pytest.raises(ValueError, match="overlap") as err:
+        ph1.calibrate_and_write(recording, tmp_path / "plain", cup="soft", base=params)
+    assert type(err.value) is ValueError and len(calls) == 1
 
 
 def test_scripted_grasp_approaches_fast_closes_slowly_then_holds():
@@ -270,3 +302,27 @@ def test_scripted_grasp_approaches_fast_closes_slowly_then_holds():
     assert held == pytest.approx(0.057 - grasp.squeeze_m) and grasp.hold_age == 0
     env.stroke = 0.050
     assert grasp(env, dual)[6] == held                                 # the hold command stays put
+
+
+def test_sim_parts_uses_the_public_handles():
+    class Sensor:  # any object with render(data): not necessarily a TactileSensorModel
+        def render(self, data):
+            return data
+
+    world = types.SimpleNamespace(data=object())
+    env = types.SimpleNamespace(sensor=Sensor(), world=world)
+    env.unwrapped = env
+    sensor, data = ph1._sim_parts(env)
+    assert sensor is env.sensor and data is world.data
+    bare = types.SimpleNamespace()
+    bare.unwrapped = bare
+    assert ph1._sim_parts(bare) == (None, None)
+
+
+def test_sim_parts_of_the_registered_env():
+    import gymnasium
+
+    env = gymnasium.make("TactileReflex/CalibrationProtocol-v0", tactile=TactileConfig(width=64, height=48))
+    sensor, data = ph1._sim_parts(env)
+    assert sensor is env.unwrapped.sensor and data is env.unwrapped.world.data
+    env.close()

@@ -197,3 +197,36 @@ def test_driver_stall_bit_is_piper_sdks_stall_status():
     C_PiperParserV2().DecodeMessage(can.Message(arbitration_id=P.ID_DRIVER_LOW[0], data=data), msg)
     status = msg.arm_low_spd_feedback_1.foc_status
     assert status.stall_status and status.driver_enable_status and not status.driver_error_status
+
+
+def test_sdk_internals_of_the_installed_piper_sdk(no_leaks):
+    """shutdown_sdk reads piper_sdk's private members: the installed version must still have them."""
+    from piper_sdk import C_PiperInterface_V2
+
+    from tactilereflex_gym.hardware.piper_link import (
+        ERR_SDK_INTERNALS,
+        PIPER_SDK_TESTED,
+        installed_sdk_version,
+        missing_sdk_internals,
+        shutdown_sdk,
+    )
+
+    ch = unique_channel("internals")
+    sdk = C_PiperInterface_V2(ch, judge_flag=False, can_auto_init=False)
+    try:
+        assert missing_sdk_internals(sdk) == [], ERR_SDK_INTERNALS.format(
+            version=installed_sdk_version(), missing=missing_sdk_internals(sdk), tested=PIPER_SDK_TESTED)
+    finally:
+        shutdown_sdk(sdk, ch)  # threads never started: still safe, and the singleton is gone
+    assert ch not in sdk_singletons()
+    assert installed_sdk_version() == PIPER_SDK_TESTED  # a new piper_sdk: re-check shutdown_sdk, then bump
+
+
+def test_link_refuses_an_sdk_without_the_internals(monkeypatch):
+    from tactilereflex_gym.hardware import piper_link
+
+    monkeypatch.setattr(piper_link, "missing_sdk_internals", lambda sdk: ["can_deal_th"])
+    ch = unique_channel("old-sdk")
+    with pytest.raises(RuntimeError, match="lacks can_deal_th"):
+        PiperLink(ch, "virtual").connect()
+    assert ch not in sdk_singletons()

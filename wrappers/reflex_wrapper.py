@@ -10,7 +10,6 @@ supervisor's command back and reports its record as ``info["reflex"]``. See ``do
 from __future__ import annotations
 
 import logging
-import math
 import warnings
 from collections.abc import Callable
 from pathlib import Path
@@ -19,7 +18,14 @@ from typing import Any
 import gymnasium
 import numpy as np
 
-from tactilereflex_gym.contract import ERR_NO_CONTRACT, GripperTactileContract, missing_contract_parts
+from tactilereflex_gym.contract import (
+    DEFAULT_CONTROL_HZ,
+    ERR_NO_CONTRACT,
+    GripperTactileContract,
+    check_control_hz,
+    control_hz_of,
+    missing_contract_parts,
+)
 from tactilereflex_gym.reflex import ReflexParams
 from tactilereflex_gym.reflex.faults import FAULT_GRIPPER_STATE
 from tactilereflex_gym.reflex.hold import HoldStrategy
@@ -27,8 +33,6 @@ from tactilereflex_gym.reflex.sensing import SensingError
 from tactilereflex_gym.reflex.supervisor import GraspSupervisor
 
 logger = logging.getLogger(__name__)
-
-DEFAULT_CONTROL_HZ = 12.0
 
 ERR_ACTION_SPACE = (
     "{env}: the reflex wrapper needs a flat gymnasium.spaces.Box action of shape (n,) holding the "
@@ -48,7 +52,6 @@ ERR_RESET_FRAMES = (
 ERR_RESET_GRIPPER = (
     "gripper_state() after reset returned {value!r}: expected two finite numbers (stroke m, effort counts)"
 )
-ERR_CONTROL_HZ = "control_hz={value!r} must be a finite number > 0"
 WARN_DOUBLE_WRAP = (
     "{env} is already wrapped by a TactileReflexWrapper: two reflexes in series would each rewrite the "
     "gripper command; wrap the env once"
@@ -180,18 +183,13 @@ class TactileReflexWrapper(gymnasium.ActionWrapper, gymnasium.utils.RecordConstr
 
     @staticmethod
     def _resolve_control_hz(base: Any, control_hz: float | None) -> float:
-        hz = control_hz if control_hz is not None else getattr(base, "control_hz", None)
-        dt = getattr(base, "control_dt", None)
-        if hz is None and isinstance(dt, (int, float)) and not isinstance(dt, bool) and dt > 0:
-            hz = 1.0 / dt
+        hz = check_control_hz(control_hz) if control_hz is not None else control_hz_of(base, default=None)
         if hz is None:
             warnings.warn(
                 WARN_NO_CONTROL_HZ.format(env=type(base).__name__, hz=DEFAULT_CONTROL_HZ), stacklevel=3
             )
             hz = DEFAULT_CONTROL_HZ
-        if isinstance(hz, bool) or not isinstance(hz, (int, float)) or not math.isfinite(hz) or hz <= 0:
-            raise ValueError(ERR_CONTROL_HZ.format(value=hz))
-        return float(hz)
+        return hz
 
     # ------------------------------------------------------------------ gymnasium API
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):

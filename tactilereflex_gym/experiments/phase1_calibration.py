@@ -27,11 +27,13 @@ from typing import Any
 
 import numpy as np
 
+from tactilereflex_gym.contract import control_hz_of
+from tactilereflex_gym.experiments.common import ERR_UNKNOWN_CUP
 from tactilereflex_gym.reflex import ReflexParams, TactileProxies, write_calibration
 from tactilereflex_gym.reflex.calibration import (
-    ERR_COP_OVERLAP,
     CalibrationRecording,
     CalibrationResult,
+    CopOverlapError,
     Derivation,
     NoiseFloor,
     calibrate_thresholds,
@@ -39,13 +41,13 @@ from tactilereflex_gym.reflex.calibration import (
     estimate_noise_floor,
     slip_events,
 )
+from tactilereflex_gym.reflex.params import PAPER_TABLE_V
+from tactilereflex_gym.sim.cup import CUP_TYPES
 
 logger = logging.getLogger(__name__)
 
-CUPS = ("soft", "hard")
 ENV_ID = "TactileReflex/CalibrationProtocol-v0"
 
-ERR_UNKNOWN_CUP = "unknown cup {cup!r}: choose one of {choices}"
 ERR_NO_NOISE = (
     "the protocol produced only {n} no-contact frame pair(s) before the first contact; at least {need} "
     "are needed to estimate tau and n_min (start with the gripper open and record longer)"
@@ -61,11 +63,6 @@ ERR_ENV_MISSING = (
 )
 
 # --- the paper's reported values (for the side-by-side comparison only; never used as thresholds)
-PAPER_THRESHOLDS: dict[str, dict[str, float]] = {
-    "soft": {"theta_s": 0.20, "theta_q": 0.12, "theta_c": -10.0, "f_lim": 45.0, "f_stop": 1.3},
-    "hard": {"theta_s": 0.20, "theta_q": 0.10, "theta_c": -3.5, "f_lim": 100.0, "f_stop": 5.5},
-}
-"""Paper table ``tab:thresholds`` (real MC-Tac sensors)."""
 PAPER_SY_SEPARATION: dict[str, dict[str, Any]] = {
     "soft": {"noise_p95": 0.112, "liftoff": (0.429, "3.8x", "11"), "push": (0.207, "---", ">=55")},
     "hard": {"noise_p95": 0.083, "liftoff": (0.204, "2.4x", "7"), "push": (0.201, "---", "45")},
@@ -195,20 +192,13 @@ class SimProtocolStats:
 
 
 def _sim_parts(env) -> tuple[Any, Any]:
-    """(TactileSensorModel, MjData) of a MuJoCo env, for extra no-contact renders at reset."""
-    from tactilereflex_gym.sim.tactile import TactileSensorModel
-
+    """(tactile sensor model, MjData) of a MuJoCo env, for extra no-contact renders at reset: its
+    public ``sensor`` and ``data`` (or ``world.data``) handles; None for what the env lacks."""
     u = env.unwrapped
-    sensor = data = None
-    for holder in (u, getattr(u, "world", None)):
-        if holder is None:
-            continue
-        for v in vars(holder).values():
-            if sensor is None and isinstance(v, TactileSensorModel):
-                sensor = v
-            if data is None and type(v).__name__ == "MjData":
-                data = v
-    return sensor, data
+    data = getattr(u, "data", None)
+    if data is None:
+        data = getattr(getattr(u, "world", None), "data", None)
+    return getattr(u, "sensor", None), data
 
 
 class ScriptedGrasp:
@@ -305,7 +295,7 @@ def drive_sim_protocol(
     stats = stats or SimProtocolStats()
     policy = policy if policy is not None else ScriptedGrasp()
     u = env.unwrapped
-    hz = float(getattr(u, "control_hz", 12.0))
+    hz = control_hz_of(env)
     for ep, seed in enumerate(seeds):
         obs, info = env.reset(seed=int(seed))
         stats.seeds.append(int(seed))
@@ -371,8 +361,8 @@ def run_sim_calibration(
 
     ``static_hold_s`` per episode (6 x 20 s = the paper's 2 min of static hold in total).
     """
-    if cup not in CUPS:
-        raise ValueError(ERR_UNKNOWN_CUP.format(cup=cup, choices=CUPS))
+    if cup not in CUP_TYPES:
+        raise ValueError(ERR_UNKNOWN_CUP.format(cup=cup, choices=CUP_TYPES))
     if not (isinstance(episodes, int) and episodes > 0):
         raise ValueError(ERR_EPISODES.format(value=episodes))
     import gymnasium
@@ -488,7 +478,7 @@ def comparison_tables(result: CalibrationResult, rec: CalibrationRecording, cup:
                       fallbacks: list[str] | None = None) -> str:
     """Markdown: calibrated thresholds and S_y separation next to the paper's tables."""
     p = result.params
-    paper = PAPER_THRESHOLDS.get(cup or "", {})
+    paper = PAPER_TABLE_V.get(cup or "", {})
     lines = [f"## Comparison with the paper ({cup or 'unknown'} cup)", ""]
     for note in fallbacks or []:
         lines += [f"**Warning:** {note}", ""]
@@ -560,7 +550,7 @@ def _comparison_png(result: CalibrationResult, cup: str | None, path: Path) -> P
         import matplotlib.pyplot as plt
     except ImportError:  # pragma: no cover
         return None
-    paper = PAPER_THRESHOLDS.get(cup or "")
+    paper = PAPER_TABLE_V.get(cup or "")
     if paper is None:
         return None
     names = ["theta_s", "theta_q", "theta_c", "f_lim", "f_stop"]
@@ -593,7 +583,7 @@ def calibrate_and_write(
     comparison appended), calibration.png, comparison.md, comparison.png, recording.npz and
     protocol.json (``meta``). Raises the core's ``ValueError`` when the data cannot support a
     threshold (e.g. noise and slip overlap). Only when the load-decrease dips overlap the static
-    CoP noise (``ERR_COP_OVERLAP``) and ``allow_theta_c_fallback`` is set, the other thresholds
+    CoP noise (the core raises :class:`CopOverlapError`) and ``allow_theta_c_fallback`` is set, the other thresholds
     are still calibrated and theta_c keeps the base value, flagged in the report, in
     ``params.notes["theta_c_fallback"]`` and with a warning.
     """
@@ -606,8 +596,8 @@ def calibrate_and_write(
     fallbacks: list[str] = []
     try:
         result = calibrate_thresholds(recording, base=base, **calibrate_kwargs)
-    except ValueError as exc:
-        if not (allow_theta_c_fallback and str(exc).startswith(ERR_COP_OVERLAP.split("{")[0])):
+    except CopOverlapError as exc:
+        if not allow_theta_c_fallback:
             raise
         # theta_c alone cannot be placed: calibrate the rest and keep the base theta_c, saying so
         warnings.warn(WARN_THETA_C_FALLBACK.format(reason=exc), stacklevel=2)
