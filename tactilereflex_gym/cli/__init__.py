@@ -11,7 +11,7 @@ import importlib
 import os
 import sys
 
-SUBCOMMANDS = ("demo", "calibrate", "ablation", "pour", "real", "bench")
+SUBCOMMANDS = ("demo", "calibrate", "ablation", "pour", "fidelity", "real", "bench")
 
 
 def build_parser() -> argparse.ArgumentParser:

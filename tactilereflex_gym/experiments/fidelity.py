@@ -1,0 +1,312 @@
+"""The fidelity run: the paper's whole protocol on fresh thresholds, scored against its numbers.
+
+Stages (``tactilereflex fidelity``):
+
+1. **calibrate** each cup with the Phase 1 protocol (:func:`run_sim_calibration`, the same as
+   ``tactilereflex calibrate``; the cups in parallel when ``workers`` > 1);
+2. **liftoff** (Exp. 2): ``trials`` liftoffs per cup of ``CalibrationProtocol-v0`` (45 ml, as the
+   protocol) under the reflex (config D) with that cup's fresh thresholds, stopped 1 s after the
+   liftoff window; the protocol itself holds with a scripted grasp, so it cannot show the reflex's
+   response;
+3. **ablation** (Phase 2, soft cup) and 4. **pour** (Phase 3, soft cup, 45 and 90 ml) with
+   ``--params`` = the fresh soft calibration, never a typed or shipped file;
+5. **scorecard**: :func:`~.fidelity_stats.measure_all` on everything above, judged against
+   :data:`~.fidelity_reference.REFERENCES`, written as ``scorecard.md``, ``scorecard.csv`` and
+   ``scorecard.png`` in ``out``, with ``run.json`` (arguments, wall time per stage, thresholds).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import multiprocessing as mp
+import subprocess
+import time
+import warnings
+from collections.abc import Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from tactilereflex_gym.experiments import common, report, scorecard
+from tactilereflex_gym.experiments.common import TrialResult, TrialSpec
+from tactilereflex_gym.experiments.fidelity_reference import REFERENCES
+from tactilereflex_gym.experiments.fidelity_stats import (
+    CUPS,
+    NM_CALIBRATION_FAILED,
+    CupCalibration,
+    FidelityRuns,
+    liftoff_response,
+    liftoff_window,
+    measure_all,
+)
+from tactilereflex_gym.experiments.phase1_calibration import PROTOCOL_VOLUME_ML, run_sim_calibration
+from tactilereflex_gym.experiments.phase2_ablation import hold_policy, run_ablation
+from tactilereflex_gym.experiments.phase3_pour import VOLUMES_ML, run_pour
+from tactilereflex_gym.experiments.trial import (
+    env_control_hz,
+    ever,
+    make_env,
+    run_recorded_trial,
+    sim_env_kwargs,
+    wrap_env,
+)
+from tactilereflex_gym.reflex.calibration import CalibrationRecording
+from tactilereflex_gym.reflex.params import ReflexParams
+
+logger = logging.getLogger(__name__)
+
+LIFTOFF_ENV_ID = "TactileReflex/CalibrationProtocol-v0"
+LIFTOFF_STATIC_HOLD_S = 3.0
+"""Static hold before the Exp. 2 liftoff (s): the reflex has closed and settled in HOLDING by then."""
+LIFTOFF_AFTER_S = 1.0
+"""Simulated time kept after the liftoff window (s); the pushes of the protocol come later."""
+TACTILE_SIZE = (640, 480)
+"""The paper's MC-Tac resolution: every threshold is calibrated and used at it."""
+
+ERR_CUPS = "--cups must name one or more of {choices}, got {cups!r}"
+ERR_EPISODES = "--calib-episodes must be a positive integer, got {value!r}"
+ERR_HOLD = "--static-hold-s must be a number of seconds in [1, 600], got {value!r}"
+ERR_NO_LIFTOFF = "{env} has no liftoff event in its timeline: the Exp. 2 trial cannot be scored"
+
+
+@dataclass(frozen=True)
+class CalibrationJob:
+    """One cup's Phase 1 run (picklable, for a worker process)."""
+
+    cup: str
+    out_dir: str
+    episodes: int
+    seed: int
+    static_hold_s: float
+    progress: bool
+
+
+def calibrate_cup(job: CalibrationJob) -> CupCalibration:
+    """Run the Phase 1 protocol and calibration for one cup; the warnings become notes."""
+    from tactilereflex_gym.sim.tactile import TactileConfig
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        result, paths = run_sim_calibration(
+            cup=job.cup, out_dir=job.out_dir, episodes=job.episodes, seed=job.seed,
+            static_hold_s=job.static_hold_s, base=ReflexParams(), progress=job.progress,
+            tactile=TactileConfig(width=TACTILE_SIZE[0], height=TACTILE_SIZE[1]),
+        )
+    notes = list(dict.fromkeys(str(w.message) for w in caught))
+    return CupCalibration(cup=job.cup, params=result.params, recording=CalibrationRecording.load(paths["recording"]),
+                          heldout=result.heldout, params_path=str(paths["params"]), notes=notes)
+
+
+def _calibrate(jobs: Sequence[CalibrationJob], workers: int, on_done) -> tuple[dict[str, CupCalibration],
+                                                                              dict[str, str]]:
+    done: dict[str, CupCalibration] = {}
+    failed: dict[str, str] = {}
+
+    def keep(job: CalibrationJob, fn) -> None:
+        try:
+            done[job.cup] = fn()
+        except (ValueError, RuntimeError) as exc:
+            # a cup whose data cannot support a threshold is a finding, not a crash: its rows say so
+            logger.warning("calibration of the %s cup failed: %s", job.cup, exc)
+            failed[job.cup] = str(exc)
+        on_done(job.cup)
+
+    if workers > 1 and len(jobs) > 1:
+        with ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=mp.get_context("spawn")) as pool:
+            futures = {pool.submit(calibrate_cup, job): job for job in jobs}
+            for fut in as_completed(futures):
+                keep(futures[fut], fut.result)
+    else:
+        for job in jobs:
+            keep(job, lambda job=job: calibrate_cup(job))
+    return done, failed
+
+
+def run_liftoff_trial(spec: TrialSpec) -> TrialResult:
+    """Exp. 2: one liftoff of the calibration env under the reflex (config D) (worker entry point)."""
+    params = ReflexParams.load(spec.params_path)
+    kwargs = sim_env_kwargs(params, {"static_hold_s": float(spec.options.get("static_hold_s", LIFTOFF_STATIC_HOLD_S)),
+                                     "volume_ml": float(spec.options.get("volume_ml", PROTOCOL_VOLUME_ML))})
+    env = wrap_env(make_env(LIFTOFF_ENV_ID, cup=spec.cup, **kwargs), "D", params)
+    # the liftoff instant is on the env's own timeline: read it once to stop the trial after it
+    env.reset(seed=int(spec.seed))
+    window = liftoff_window(env.unwrapped.timeline())
+    if window is None:
+        env.close()
+        raise ValueError(ERR_NO_LIFTOFF.format(env=LIFTOFF_ENV_ID))
+    max_steps = int(math.ceil((window[1] + LIFTOFF_AFTER_S) * env_control_hz(env)))
+
+    def metrics(series, last) -> dict[str, Any]:
+        return {"dropped": ever(series["dropped"]) or bool(last.get("dropped", False)),
+                "physics_unstable": ever(series["physics_unstable"])}
+
+    result = run_recorded_trial(spec, env, hold_policy(env, params), max_steps=max_steps,
+                                caption=lambda r: "", metrics=metrics)
+    result.metrics.update(liftoff_response(result.series, result.timeline))
+    return result
+
+
+@dataclass
+class FidelityResult:
+    """A finished fidelity run: the scorecard rows, the inputs they came from, the files written."""
+
+    out: Path
+    rows: list[scorecard.ScoreRow]
+    runs: FidelityRuns
+    files: dict[str, Path] = field(default_factory=dict)
+    wall_s: float = 0.0
+    stage_wall_s: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def summary(self) -> str:
+        return scorecard.summary_line(self.rows)
+
+
+def _git_commit() -> str:
+    try:
+        out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, timeout=5,
+                             cwd=Path(__file__).resolve().parent)
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], capture_output=True,
+                               text=True, timeout=5, cwd=Path(__file__).resolve().parent)
+    except (OSError, subprocess.SubprocessError):
+        return ""
+    if out.returncode != 0:
+        return ""
+    return out.stdout.strip() + ("+changes" if dirty.stdout.strip() else "")
+
+
+def run_fidelity(
+    trials: int = 5,
+    workers: int = 1,
+    out: str | Path = "results/fidelity",
+    cups: Sequence[str] = CUPS,
+    seed: int = 0,
+    calib_episodes: int = 6,
+    static_hold_s: float = 20.0,
+    volumes: Sequence[float] = VOLUMES_ML,
+    progress: bool = True,
+    command: str = "",
+) -> FidelityResult:
+    """Calibrate, run Exp. 2, Phase 2 and Phase 3 on the fresh thresholds, write the scorecard."""
+    from tqdm.auto import tqdm
+
+    cups = tuple(dict.fromkeys(cups))
+    if not cups or any(c not in CUPS for c in cups):
+        raise ValueError(ERR_CUPS.format(choices=CUPS, cups=list(cups)))
+    if not isinstance(trials, int) or isinstance(trials, bool) or trials < 1:
+        raise ValueError(common.ERR_TRIALS.format(trials=trials))
+    if not isinstance(workers, int) or isinstance(workers, bool) or workers < 1:
+        raise ValueError(common.ERR_WORKERS.format(workers=workers))
+    if not isinstance(calib_episodes, int) or isinstance(calib_episodes, bool) or calib_episodes < 1:
+        raise ValueError(ERR_EPISODES.format(value=calib_episodes))
+    if not (isinstance(static_hold_s, (int, float)) and math.isfinite(static_hold_s) and 1 <= static_hold_s <= 600):
+        raise ValueError(ERR_HOLD.format(value=static_hold_s))
+    outp = common.ensure_out_dir(out)
+    t_start = time.perf_counter()
+    stage_wall: dict[str, float] = {}
+    runs = FidelityRuns(cups=cups)
+    soft = "soft" in cups
+    stages = len(cups) + 1 + 2 * soft
+    bar = tqdm(total=stages, desc="fidelity", unit="stage", disable=not progress, dynamic_ncols=True)
+    try:
+        # 1. Phase 1 on every cup: the only source of thresholds in this run
+        bar.set_description("fidelity: calibrate " + " + ".join(cups))
+        t0 = time.perf_counter()
+        jobs = [CalibrationJob(c, str(outp / f"calibration_{c}"), calib_episodes, seed, float(static_hold_s),
+                               progress and (workers == 1 or len(cups) == 1)) for c in cups]
+        done, runs.failed = _calibrate(jobs, workers, lambda cup: bar.update(1))
+        runs.calibrations = {c: done[c] for c in cups if c in done}  # cup order, not completion order
+        stage_wall["calibrate"] = time.perf_counter() - t0
+
+        # 2. Exp. 2: the reflex's answer to a liftoff, on each cup's fresh thresholds
+        bar.set_description("fidelity: liftoff (Exp. 2)")
+        t0 = time.perf_counter()
+        seeds = common.trial_seeds(seed, trials)
+        specs = [TrialSpec(experiment="liftoff", condition="D", cup=c, trial=i, seed=s,
+                           params_path=runs.calibrations[c].params_path, volume_ml=PROTOCOL_VOLUME_ML,
+                           options={"static_hold_s": LIFTOFF_STATIC_HOLD_S})
+                 for c in cups if c in runs.calibrations for i, s in enumerate(seeds)]
+        if specs:
+            lift = common.run_trials(specs, run_liftoff_trial, workers=workers, desc="liftoff (Exp. 2)",
+                                     progress=progress)
+            for r in lift:
+                runs.liftoff.setdefault(r.spec.cup, []).append(r)
+            liftoff_dir = common.ensure_out_dir(outp / "liftoff")
+            report.write_csv([r.row() for r in lift], liftoff_dir / "trials.csv")
+        stage_wall["liftoff"] = time.perf_counter() - t0
+        bar.update(1)
+
+        # 3./4. Phase 2 and Phase 3 on the soft cup's fresh calibration
+        if soft and "soft" in runs.calibrations:
+            fresh = runs.calibrations["soft"].params_path
+            bar.set_description("fidelity: ablation (Phase 2)")
+            t0 = time.perf_counter()
+            runs.ablation = run_ablation(cup="soft", trials=trials, out=outp / "ablation", workers=workers,
+                                         params_path=fresh, seed=seed, video=False, progress=progress).results
+            stage_wall["ablation"] = time.perf_counter() - t0
+            bar.update(1)
+            bar.set_description("fidelity: pour (Phase 3)")
+            t0 = time.perf_counter()
+            runs.pour = run_pour(cup="soft", volumes=volumes, trials=trials, out=outp / "pour", workers=workers,
+                                 params_path=fresh, seed=seed, video=False, progress=progress).results
+            stage_wall["pour"] = time.perf_counter() - t0
+            bar.update(1)
+        elif soft:
+            bar.update(2)
+    finally:
+        bar.close()
+
+    # 5. the scorecard
+    measurements = measure_all(runs)
+    rows = scorecard.build(measurements, REFERENCES)
+    wall = time.perf_counter() - t_start
+    stage_wall["total"] = wall
+    header = _header(runs, trials, workers, seed, calib_episodes, static_hold_s, stage_wall, command, outp)
+    files = {
+        "markdown": outp / "scorecard.md",
+        "csv": scorecard.write_csv(rows, outp / "scorecard.csv"),
+    }
+    files["markdown"].write_text(scorecard.markdown(rows, header))
+    png = scorecard.figure(rows, outp / "scorecard.png")
+    if png is not None:
+        files["figure"] = png
+    run_info = {
+        "command": command, "trials": trials, "workers": workers, "cups": list(cups), "seed": seed,
+        "calib_episodes": calib_episodes, "static_hold_s": static_hold_s, "volumes": [float(v) for v in volumes],
+        "wall_s": stage_wall, "git": _git_commit(), "summary": scorecard.summary_line(rows),
+        "params": {c: cal.params_path for c, cal in runs.calibrations.items()},
+        "calibration_failed": runs.failed,
+        "calibration_notes": {c: cal.notes for c, cal in runs.calibrations.items()},
+    }
+    files["run"] = outp / "run.json"
+    files["run"].write_text(json.dumps(run_info, indent=2, default=str) + "\n")
+    return FidelityResult(out=outp, rows=rows, runs=runs, files=files, wall_s=wall, stage_wall_s=stage_wall)
+
+
+def _header(runs: FidelityRuns, trials: int, workers: int, seed: int, episodes: int, hold_s: float,
+            wall: dict[str, float], command: str, out: Path) -> str:
+    lines = []
+    if command:
+        lines.append(f"Command: `{command}`" + (f" (tree {_git_commit()})" if _git_commit() else "") + ".")
+    stages = ", ".join(f"{k} {v:.0f} s" for k, v in wall.items() if k != "total")
+    lines.append(f"Wall time {wall.get('total', 0):.0f} s with {workers} worker(s) ({stages}). "
+                 f"Phase 1: {episodes} protocol episodes per cup with {hold_s:g} s of static hold each, seeds "
+                 f"{seed}-{seed + episodes - 1}, {TACTILE_SIZE[0]}x{TACTILE_SIZE[1]} tactile frames; Exp. 2, Phase 2 "
+                 f"and Phase 3: N = {trials} per condition, base seed {seed}.")
+    lines.append("")
+    lines.append("Thresholds: the fresh calibration of this run (never typed in, never the shipped files):")
+    lines.append("")
+    for cup, cal in runs.calibrations.items():
+        lines.append(f"- {cup}: `{common.display_path(cal.params_path)}`: {report.params_summary(cal.params)}")
+        for note in cal.notes:
+            if "fallback" in note or "theta_c" in note.split(":")[0]:
+                lines.append(f"  - calibration note: {note}")
+    for cup, err in runs.failed.items():
+        lines.append(f"- {cup}: {NM_CALIBRATION_FAILED.format(cup=cup, error=err)}")
+    lines.append("")
+    lines.append("Per-trial data: `liftoff/trials.csv`, `ablation/trials.csv`, `pour/trials.csv`; calibration reports "
+                 "in `calibration_<cup>/`. Figure: `scorecard.png`.")
+    return "\n".join(lines)
