@@ -374,10 +374,20 @@ def test_runner_uses_the_fresh_calibration_everywhere(tmp_path, monkeypatch, cap
     assert str(shipped_params_path("soft")) not in seen.values()
     printed = capsys.readouterr().out
     assert printed.strip().splitlines()[-1].startswith("Fidelity scorecard: ")
-    for name in ("scorecard.md", "scorecard.csv", "scorecard.png", "run.json"):
+    for name in ("scorecard.md", "scorecard.csv", "scorecard.png", "run.json", "runs.pkl"):
         assert (tmp_path / "out" / name).is_file()
     md = (tmp_path / "out" / "scorecard.md").read_text()
     assert "tactilereflex fidelity --trials 1 --workers 1" in md and "never the shipped files" in md
+    # the saved runs rebuild the same scorecard without simulating
+    (tmp_path / "out" / "scorecard.csv").unlink()
+    assert main(["fidelity", "--rescore", "--out", str(tmp_path / "out")]) == 0
+    assert capsys.readouterr().out.strip().splitlines()[-1] == printed.strip().splitlines()[-1]
+    assert (tmp_path / "out" / "scorecard.md").read_text() == md
+
+
+def test_rescore_without_a_run_exits_2(tmp_path, capsys):
+    assert main(["fidelity", "--rescore", "--out", str(tmp_path)]) == 2
+    assert "runs.pkl not found" in capsys.readouterr().err
 
 
 @pytest.mark.slow

@@ -32,6 +32,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    help="Phase 1 protocol episodes per cup (as `calibrate`)")
     p.add_argument("--static-hold-s", type=float, default=DEFAULT_STATIC_HOLD_S,
                    help="static hold per protocol episode in seconds (6 x 20 s = the paper's 2 min)")
+    p.add_argument("--rescore", action="store_true",
+                   help="rebuild the scorecard in --out from that run's saved data (runs.pkl); no simulation")
     p.add_argument("--no-progress", action="store_true")
     p.set_defaults(func=run)
     return p
@@ -52,11 +54,11 @@ def canonical_command(args: argparse.Namespace) -> str:
 
 def run(args: argparse.Namespace) -> int:
     from tactilereflex_gym.experiments import scorecard
-    from tactilereflex_gym.experiments.fidelity import run_fidelity
+    from tactilereflex_gym.experiments.fidelity import rescore, run_fidelity
 
     command = canonical_command(args)
     try:
-        res = run_fidelity(
+        res = rescore(args.out) if args.rescore else run_fidelity(
             trials=args.trials, workers=args.workers, out=args.out, cups=args.cups, seed=args.seed,
             calib_episodes=args.calib_episodes, static_hold_s=args.static_hold_s, progress=not args.no_progress,
             command=command,
@@ -68,6 +70,9 @@ def run(args: argparse.Namespace) -> int:
         print(f"{source:>20}: {t.line()}")
     for name, path in res.files.items():
         print(f"{name:>20}: {path}")
-    print(f"wall time: {res.wall_s:.1f} s ({args.workers} worker(s))")
+    if args.rescore:
+        print(f"rescored {res.out} from its saved runs (the run itself took {res.wall_s:.1f} s)")
+    else:
+        print(f"wall time: {res.wall_s:.1f} s ({args.workers} worker(s))")
     print(res.summary)
     return 0

@@ -21,6 +21,7 @@ import json
 import logging
 import math
 import multiprocessing as mp
+import pickle
 import subprocess
 import time
 import warnings
@@ -69,6 +70,8 @@ TACTILE_SIZE = (640, 480)
 ERR_CUPS = "--cups must name one or more of {choices}, got {cups!r}"
 ERR_EPISODES = "--calib-episodes must be a positive integer, got {value!r}"
 ERR_HOLD = "--static-hold-s must be a number of seconds in [1, 600], got {value!r}"
+ERR_NO_RUNS = "{path} not found: --rescore needs the output folder of an earlier `tactilereflex fidelity` run"
+RUNS_FILE = "runs.pkl"
 ERR_NO_LIFTOFF = "{env} has no liftoff event in its timeline: the Exp. 2 trial cannot be scored"
 
 
@@ -259,54 +262,83 @@ def run_fidelity(
     finally:
         bar.close()
 
-    # 5. the scorecard
-    measurements = measure_all(runs)
-    rows = scorecard.build(measurements, REFERENCES)
-    wall = time.perf_counter() - t_start
-    stage_wall["total"] = wall
-    header = _header(runs, trials, workers, seed, calib_episodes, static_hold_s, stage_wall, command, outp)
-    files = {
-        "markdown": outp / "scorecard.md",
-        "csv": scorecard.write_csv(rows, outp / "scorecard.csv"),
-    }
-    files["markdown"].write_text(scorecard.markdown(rows, header))
-    png = scorecard.figure(rows, outp / "scorecard.png")
-    if png is not None:
-        files["figure"] = png
+    # 5. the scorecard; the runs are kept so that it can be rebuilt without simulating (rescore)
+    stage_wall["total"] = time.perf_counter() - t_start
+    runs_path = outp / RUNS_FILE
+    with runs_path.open("wb") as fh:
+        pickle.dump(runs, fh, protocol=pickle.HIGHEST_PROTOCOL)
     run_info = {
         "command": command, "trials": trials, "workers": workers, "cups": list(cups), "seed": seed,
         "calib_episodes": calib_episodes, "static_hold_s": static_hold_s, "volumes": [float(v) for v in volumes],
-        "wall_s": stage_wall, "git": _git_commit(), "summary": scorecard.summary_line(rows),
+        "wall_s": stage_wall, "git": _git_commit(),
         "params": {c: cal.params_path for c, cal in runs.calibrations.items()},
         "calibration_failed": runs.failed,
         "calibration_notes": {c: cal.notes for c, cal in runs.calibrations.items()},
     }
-    files["run"] = outp / "run.json"
+    rows, files = write_scorecard(runs, outp, run_info)
+    files["runs"] = runs_path
+    return FidelityResult(out=outp, rows=rows, runs=runs, files=files, wall_s=stage_wall["total"],
+                          stage_wall_s=stage_wall)
+
+
+def write_scorecard(runs: FidelityRuns, out: Path, run_info: dict[str, Any]) -> tuple[list[scorecard.ScoreRow],
+                                                                                     dict[str, Path]]:
+    """Measure ``runs``, judge them, write scorecard.md / .csv / .png and run.json into ``out``."""
+    rows = scorecard.build(measure_all(runs), REFERENCES)
+    files = {"markdown": out / "scorecard.md", "csv": scorecard.write_csv(rows, out / "scorecard.csv")}
+    files["markdown"].write_text(scorecard.markdown(rows, _header(runs, run_info)))
+    png = scorecard.figure(rows, out / "scorecard.png")
+    if png is not None:
+        files["figure"] = png
+    run_info = {**run_info, "summary": scorecard.summary_line(rows)}
+    files["run"] = out / "run.json"
     files["run"].write_text(json.dumps(run_info, indent=2, default=str) + "\n")
-    return FidelityResult(out=outp, rows=rows, runs=runs, files=files, wall_s=wall, stage_wall_s=stage_wall)
+    return rows, files
 
 
-def _header(runs: FidelityRuns, trials: int, workers: int, seed: int, episodes: int, hold_s: float,
-            wall: dict[str, float], command: str, out: Path) -> str:
+def rescore(out: str | Path) -> FidelityResult:
+    """Rebuild the scorecard of an earlier run in ``out`` from its saved runs (no simulation), e.g.
+    after a change to a statistic's definition. Loads ``runs.pkl`` with pickle: only for the
+    output of your own runs."""
+    outp = Path(out)
+    runs_path, info_path = outp / RUNS_FILE, outp / "run.json"
+    for path in (runs_path, info_path):
+        if not path.is_file():
+            raise FileNotFoundError(ERR_NO_RUNS.format(path=path))
+    with runs_path.open("rb") as fh:
+        runs = pickle.load(fh)  # noqa: S301 - the user's own run output
+    run_info = json.loads(info_path.read_text())
+    run_info.pop("summary", None)
+    rows, files = write_scorecard(runs, outp, run_info)
+    files["runs"] = runs_path
+    wall = {k: float(v) for k, v in run_info.get("wall_s", {}).items()}
+    return FidelityResult(out=outp, rows=rows, runs=runs, files=files, wall_s=wall.get("total", 0.0),
+                          stage_wall_s=wall)
+
+
+def _header(runs: FidelityRuns, info: dict[str, Any]) -> str:
     lines = []
-    if command:
-        lines.append(f"Command: `{command}`" + (f" (tree {_git_commit()})" if _git_commit() else "") + ".")
+    git = info.get("git", "")
+    if info.get("command"):
+        lines.append(f"Command: `{info['command']}`" + (f" (tree {git})" if git else "") + ".")
+    wall = info.get("wall_s", {})
+    seed, episodes = int(info.get("seed", 0)), int(info.get("calib_episodes", 0))
     stages = ", ".join(f"{k} {v:.0f} s" for k, v in wall.items() if k != "total")
-    lines.append(f"Wall time {wall.get('total', 0):.0f} s with {workers} worker(s) ({stages}). "
-                 f"Phase 1: {episodes} protocol episodes per cup with {hold_s:g} s of static hold each, seeds "
-                 f"{seed}-{seed + episodes - 1}, {TACTILE_SIZE[0]}x{TACTILE_SIZE[1]} tactile frames; Exp. 2, Phase 2 "
-                 f"and Phase 3: N = {trials} per condition, base seed {seed}.")
+    lines.append(f"Wall time {wall.get('total', 0):.0f} s with {info.get('workers')} worker(s) ({stages}). "
+                 f"Phase 1: {episodes} protocol episodes per cup with {info.get('static_hold_s', 0):g} s of static "
+                 f"hold each, seeds {seed}-{seed + episodes - 1}, {TACTILE_SIZE[0]}x{TACTILE_SIZE[1]} tactile "
+                 f"frames; Exp. 2, Phase 2 and Phase 3: N = {info.get('trials')} per condition, base seed {seed}.")
     lines.append("")
     lines.append("Thresholds: the fresh calibration of this run (never typed in, never the shipped files):")
     lines.append("")
     for cup, cal in runs.calibrations.items():
         lines.append(f"- {cup}: `{common.display_path(cal.params_path)}`: {report.params_summary(cal.params)}")
         for note in cal.notes:
-            if "fallback" in note or "theta_c" in note.split(":")[0]:
+            if "fallback" in note or "kept the base" in note:  # the warnings a reader must see
                 lines.append(f"  - calibration note: {note}")
     for cup, err in runs.failed.items():
         lines.append(f"- {cup}: {NM_CALIBRATION_FAILED.format(cup=cup, error=err)}")
     lines.append("")
     lines.append("Per-trial data: `liftoff/trials.csv`, `ablation/trials.csv`, `pour/trials.csv`; calibration reports "
-                 "in `calibration_<cup>/`. Figure: `scorecard.png`.")
+                 "in `calibration_<cup>/`; every run's data in `runs.pkl` (`tactilereflex fidelity --rescore`).")
     return "\n".join(lines)
