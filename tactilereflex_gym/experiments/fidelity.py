@@ -208,6 +208,7 @@ def run_fidelity(
     if not (isinstance(static_hold_s, (int, float)) and math.isfinite(static_hold_s) and 1 <= static_hold_s <= 600):
         raise ValueError(ERR_HOLD.format(value=static_hold_s))
     outp = common.ensure_out_dir(out)
+    git = _git_commit()  # the tree the simulation ran on (edits made during the run are not its)
     t_start = time.perf_counter()
     stage_wall: dict[str, float] = {}
     runs = FidelityRuns(cups=cups)
@@ -270,7 +271,7 @@ def run_fidelity(
     run_info = {
         "command": command, "trials": trials, "workers": workers, "cups": list(cups), "seed": seed,
         "calib_episodes": calib_episodes, "static_hold_s": static_hold_s, "volumes": [float(v) for v in volumes],
-        "wall_s": stage_wall, "git": _git_commit(),
+        "wall_s": stage_wall, "git": git,
         "params": {c: cal.params_path for c, cal in runs.calibrations.items()},
         "calibration_failed": runs.failed,
         "calibration_notes": {c: cal.notes for c, cal in runs.calibrations.items()},
