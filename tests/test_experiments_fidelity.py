@@ -20,6 +20,7 @@ from tactilereflex_gym.experiments import phase1_calibration as ph1
 from tactilereflex_gym.experiments.common import ExperimentResult, TrialResult, TrialSpec, shipped_params_path
 from tactilereflex_gym.experiments.episode import STATE_CODES
 from tactilereflex_gym.experiments.fidelity_reference import REFERENCES, Reference
+from tactilereflex_gym.experiments.fidelity_reference import by_key as _refs
 from tactilereflex_gym.experiments.fidelity_stats import (
     CupCalibration,
     FidelityRuns,
@@ -134,6 +135,10 @@ def synthetic_runs(tmp_path: Path | None = None) -> FidelityRuns:
                  "dropped": False}
             runs.pour.append(trial("pour", cond, m, s, volume=vol))
     return runs
+
+
+def by_key_ref(key: str) -> Reference:
+    return _refs()[key]
 
 
 # ---------------------------------------------------------------------- the paper's values
@@ -320,6 +325,8 @@ def test_markdown_csv_and_figure_format(tmp_path):
     table_lines = [ln for ln in md.splitlines() if ln.startswith("| ") and " | tab:" in ln]
     assert all(ln.count(" | ") == 7 for ln in table_lines)  # 8 columns, no stray pipes from the data
     assert "/1 = 100 % [" in md  # rates with a Wilson interval
+    rare = scorecard.ScoreRow(by_key_ref("exp2/fpr/soft"), Measurement(value=1 / 1181, n=1181, k=1), "out")
+    assert scorecard.format_sim(rare).startswith("1/1181 = 0.08 % [0.0")  # a rare alarm does not read as 0 %
     path = scorecard.write_csv(rows, tmp_path / "s.csv")
     got = list(csv.DictReader(path.open()))
     assert tuple(got[0]) == scorecard.CSV_COLUMNS and len(got) == len(REFERENCES)
@@ -382,7 +389,9 @@ def test_runner_uses_the_fresh_calibration_everywhere(tmp_path, monkeypatch, cap
     (tmp_path / "out" / "scorecard.csv").unlink()
     assert main(["fidelity", "--rescore", "--out", str(tmp_path / "out")]) == 0
     assert capsys.readouterr().out.strip().splitlines()[-1] == printed.strip().splitlines()[-1]
-    assert (tmp_path / "out" / "scorecard.md").read_text() == md
+    rescored = (tmp_path / "out" / "scorecard.md").read_text()
+    assert "the simulation was not rerun" in rescored
+    assert rescored.split("| source | in |")[1] == md.split("| source | in |")[1]  # same rows, same verdicts
 
 
 def test_rescore_without_a_run_exits_2(tmp_path, capsys):

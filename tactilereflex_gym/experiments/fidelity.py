@@ -310,6 +310,7 @@ def rescore(out: str | Path) -> FidelityResult:
         runs = pickle.load(fh)  # noqa: S301 - the user's own run output
     run_info = json.loads(info_path.read_text())
     run_info.pop("summary", None)
+    run_info["rescored"] = _git_commit() or "unknown tree"
     rows, files = write_scorecard(runs, outp, run_info)
     files["runs"] = runs_path
     wall = {k: float(v) for k, v in run_info.get("wall_s", {}).items()}
@@ -322,6 +323,9 @@ def _header(runs: FidelityRuns, info: dict[str, Any]) -> str:
     git = info.get("git", "")
     if info.get("command"):
         lines.append(f"Command: `{info['command']}`" + (f" (tree {git})" if git else "") + ".")
+    if info.get("rescored"):
+        lines.append(f"Scorecard rebuilt from that run's saved data with `tactilereflex fidelity --rescore` "
+                     f"(tree {info['rescored']}); the simulation was not rerun.")
     wall = info.get("wall_s", {})
     seed, episodes = int(info.get("seed", 0)), int(info.get("calib_episodes", 0))
     stages = ", ".join(f"{k} {v:.0f} s" for k, v in wall.items() if k != "total")
@@ -334,9 +338,12 @@ def _header(runs: FidelityRuns, info: dict[str, Any]) -> str:
     lines.append("")
     for cup, cal in runs.calibrations.items():
         lines.append(f"- {cup}: `{common.display_path(cal.params_path)}`: {report.params_summary(cal.params)}")
-        for note in cal.notes:
-            if "fallback" in note or "kept the base" in note:  # the warnings a reader must see
-                lines.append(f"  - calibration note: {note}")
+        fallback = cal.params.notes.get("theta_c_fallback")
+        if fallback:  # the one rule substitution a reader of the θ_c row must know about
+            rule = cal.params.notes.get("calibration", {}).get("theta_c", {})
+            how = ("θ_c comes from the fallback press-plateau drop rule" if rule.get("derived")
+                   else "θ_c was not derived (base value kept)")
+            lines.append(f"  - {how}: the core's θ_c rule could not be applied ({fallback})")
     for cup, err in runs.failed.items():
         lines.append(f"- {cup}: {NM_CALIBRATION_FAILED.format(cup=cup, error=err)}")
     lines.append("")

@@ -125,7 +125,16 @@ def _num(x: float, unit: str = "") -> str:
         return f"{x:.0f}"
     if abs(x) != 0 and (abs(x) < 1e-3 or abs(x) >= 1e5):
         return f"{x:.2e}"
-    return f"{x:.3g}" if abs(x) < 100 else f"{x:.0f}"
+    # three significant digits, trailing zeros kept (1.00x, not 1x: the precision is the point)
+    return f"{x:#.3g}".rstrip(".") if abs(x) < 100 else f"{x:.0f}"
+
+
+def _pct(x: float) -> str:
+    """A fraction in per cent, with enough digits that a small non-zero rate does not read as 0."""
+    v = 100.0 * x
+    if v == 0 or v >= 10:
+        return f"{v:.0f}"
+    return f"{v:.1f}" if v >= 1 else f"{v:.2f}"
 
 
 def format_sim(row: ScoreRow) -> str:
@@ -136,7 +145,7 @@ def format_sim(row: ScoreRow) -> str:
     unit = row.ref.unit
     if row.ref.rate and m.k is not None:
         lo, hi = row.wilson
-        return f"{m.k}/{m.n} = {100 * m.value:.0f} % [{100 * lo:.0f}–{100 * hi:.0f} %]"
+        return f"{m.k}/{m.n} = {_pct(m.value)} % [{_pct(lo)}–{_pct(hi)} %]"
     suffix = {"%": " %", "x": "×"}.get(unit, "")
     text = _num(m.value, unit) + suffix
     if math.isfinite(m.sd):
