@@ -30,7 +30,7 @@ from tactilereflex_gym.experiments.fidelity_stats import (
     release_dcy_dips,
 )
 from tactilereflex_gym.reflex.calibration import CalibrationRecording, calibrate_thresholds
-from tactilereflex_gym.reflex.params import ReflexParams
+from tactilereflex_gym.reflex.params import PAPER_TABLE_V, ReflexParams
 
 HZ = 12.0
 
@@ -160,7 +160,7 @@ def test_reference_covers_every_cell_of_the_five_tables():
 
 def test_reference_agrees_with_the_phase1_comparison_constants():
     ref = fidelity_reference.by_key()
-    for cup, values in ph1.PAPER_THRESHOLDS.items():
+    for cup, values in PAPER_TABLE_V.items():
         for name, v in values.items():
             assert ref[f"thresholds/{name}/{cup}"].value == pytest.approx(v)
     for cup, sep in ph1.PAPER_SY_SEPARATION.items():

@@ -7,7 +7,8 @@ import argparse
 import shlex
 import sys
 
-from tactilereflex_gym.experiments.common import CUPS, default_workers
+from tactilereflex_gym.experiments.common import default_workers
+from tactilereflex_gym.sim.cup import CUP_TYPES
 
 ERR_PREFIX = "tactilereflex fidelity: error: {exc}"
 DEFAULT_CALIB_EPISODES = 6
@@ -24,7 +25,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    help="trials per condition in Exp. 2, Phase 2 and Phase 3 (paper: 5)")
     p.add_argument("--workers", type=int, default=default_workers(), help="parallel processes (cups, trials)")
     p.add_argument("--out", default="results/fidelity", help="results folder (scorecard.md/.csv/.png, run data)")
-    p.add_argument("--cups", nargs="+", choices=CUPS, default=list(CUPS),
+    p.add_argument("--cups", nargs="+", choices=CUP_TYPES, default=list(CUP_TYPES),
                    help="cups to calibrate (Phase 2 and 3 need the soft cup)")
     p.add_argument("--seed", type=int, default=0, help="base seed (calibration episodes seed, seed+1, ...; trials "
                                                        "as in pour/ablation)")

@@ -31,11 +31,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from tactilereflex_gym.contract import control_hz_of
 from tactilereflex_gym.experiments import common, report, scorecard
 from tactilereflex_gym.experiments.common import TrialResult, TrialSpec
 from tactilereflex_gym.experiments.fidelity_reference import REFERENCES
 from tactilereflex_gym.experiments.fidelity_stats import (
-    CUPS,
     NM_CALIBRATION_FAILED,
     CupCalibration,
     FidelityRuns,
@@ -47,7 +47,6 @@ from tactilereflex_gym.experiments.phase1_calibration import PROTOCOL_VOLUME_ML,
 from tactilereflex_gym.experiments.phase2_ablation import hold_policy, run_ablation
 from tactilereflex_gym.experiments.phase3_pour import VOLUMES_ML, run_pour
 from tactilereflex_gym.experiments.trial import (
-    env_control_hz,
     ever,
     make_env,
     run_recorded_trial,
@@ -56,6 +55,7 @@ from tactilereflex_gym.experiments.trial import (
 )
 from tactilereflex_gym.reflex.calibration import CalibrationRecording
 from tactilereflex_gym.reflex.params import ReflexParams
+from tactilereflex_gym.sim.cup import CUP_TYPES
 
 logger = logging.getLogger(__name__)
 
@@ -140,7 +140,7 @@ def run_liftoff_trial(spec: TrialSpec) -> TrialResult:
     if window is None:
         env.close()
         raise ValueError(ERR_NO_LIFTOFF.format(env=LIFTOFF_ENV_ID))
-    max_steps = int(math.ceil((window[1] + LIFTOFF_AFTER_S) * env_control_hz(env)))
+    max_steps = int(math.ceil((window[1] + LIFTOFF_AFTER_S) * control_hz_of(env)))
 
     def metrics(series, last) -> dict[str, Any]:
         return {"dropped": ever(series["dropped"]) or bool(last.get("dropped", False)),
@@ -185,7 +185,7 @@ def run_fidelity(
     trials: int = 5,
     workers: int = 1,
     out: str | Path = "results/fidelity",
-    cups: Sequence[str] = CUPS,
+    cups: Sequence[str] = CUP_TYPES,
     seed: int = 0,
     calib_episodes: int = 6,
     static_hold_s: float = 20.0,
@@ -197,8 +197,8 @@ def run_fidelity(
     from tqdm.auto import tqdm
 
     cups = tuple(dict.fromkeys(cups))
-    if not cups or any(c not in CUPS for c in cups):
-        raise ValueError(ERR_CUPS.format(choices=CUPS, cups=list(cups)))
+    if not cups or any(c not in CUP_TYPES for c in cups):
+        raise ValueError(ERR_CUPS.format(choices=CUP_TYPES, cups=list(cups)))
     if not isinstance(trials, int) or isinstance(trials, bool) or trials < 1:
         raise ValueError(common.ERR_TRIALS.format(trials=trials))
     if not isinstance(workers, int) or isinstance(workers, bool) or workers < 1:

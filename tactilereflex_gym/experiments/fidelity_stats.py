@@ -42,8 +42,8 @@ from tactilereflex_gym.reflex.calibration import (
     ema_max,
 )
 from tactilereflex_gym.reflex.params import ReflexParams
+from tactilereflex_gym.sim.cup import CUP_TYPES
 
-CUPS = ("soft", "hard")
 CONFIGS = ("A", "B", "C", "D")
 VOLUMES = (45.0, 90.0)
 MIN_EPISODE_STATIC = 20
@@ -88,7 +88,7 @@ class CupCalibration:
 class FidelityRuns:
     """Everything the scorecard's simulated column is computed from."""
 
-    cups: tuple[str, ...] = CUPS
+    cups: tuple[str, ...] = CUP_TYPES
     calibrations: dict[str, CupCalibration] = field(default_factory=dict)
     liftoff: dict[str, list[TrialResult]] = field(default_factory=dict)
     """Exp. 2: per cup, liftoff trials of the calibration env under the reflex (config D)."""
@@ -310,7 +310,7 @@ def measure_cross(calibrations: Mapping[str, CupCalibration], per: Mapping[str, 
     """The soft / hard ratios of tab:cross_material and Exp. 2's strongest-peak SNR, from the per-cup
     measurements ``per`` (:func:`measure_calibration` of each calibrated cup)."""
     out: dict[str, Measurement] = {}
-    have = [c for c in CUPS if c in calibrations and c in per]
+    have = [c for c in CUP_TYPES if c in calibrations and c in per]
     if len(have) == 2:
         out["cross/sy_p95_ratio"] = _ratio(per, "cross/sy_p95", "soft", "hard", "mean per-episode P95, soft / hard")
         out["cross/fn_ratio"] = _ratio(per, "cross/fn_static", "hard", "soft", "mean static F_n, hard / soft")
@@ -397,15 +397,15 @@ def measure_liftoff(liftoff: Mapping[str, Sequence[TrialResult]], why: str = "")
     """Exp. 2: response latency and rate (both cups), effort rise, its time and the number of
     responses (soft cup, as in fig:liftoff_soft). ``why``: why soft-cup trials may be missing."""
     out: dict[str, Measurement] = {}
-    pooled = [(c, resp) for c in CUPS for resp in _responses(liftoff.get(c, []))]
+    pooled = [(c, resp) for c in CUP_TYPES for resp in _responses(liftoff.get(c, []))]
     if pooled:
         k = sum(r["responded"] for _, r in pooled)
-        cups_txt = " and ".join(c for c in CUPS if liftoff.get(c))
+        cups_txt = " and ".join(c for c in CUP_TYPES if liftoff.get(c))
         out["exp2/response_rate"] = rate(k, len(pooled), f"{cups_txt} cup liftoff trials under the reflex (D)")
         lat = [r["latency_s"] for _, r in pooled if r["responded"]]
         if lat:
             per_cup = "; ".join(
-                f"{c} {min(v):.3f}-{max(v):.3f} s" for c in CUPS
+                f"{c} {min(v):.3f}-{max(v):.3f} s" for c in CUP_TYPES
                 if (v := [r["latency_s"] for cc, r in pooled if cc == c and r["responded"]]))
             out["exp2/latency"] = from_values(lat, f"support removal to first anti-slip cycle ({per_cup})")
         else:
@@ -570,7 +570,7 @@ def measure_all(runs: FidelityRuns) -> dict[str, Measurement]:
     """Every statistic of the scorecard, keyed like :data:`~.fidelity_reference.REFERENCES`."""
     out: dict[str, Measurement] = {}
     cups_txt = " ".join(runs.cups) or "none"
-    per = {cup: measure_calibration(runs.calibrations[cup]) for cup in CUPS if cup in runs.calibrations}
+    per = {cup: measure_calibration(runs.calibrations[cup]) for cup in CUP_TYPES if cup in runs.calibrations}
     for m in per.values():
         out.update(m)
     out.update(measure_cross(runs.calibrations, per, runs.cups))
@@ -582,7 +582,7 @@ def measure_all(runs: FidelityRuns) -> dict[str, Measurement]:
     out.update(measure_ablation(runs.ablation, why))
     out.update(measure_pour(runs.pour, why))
     # keys of an uncalibrated cup: say so instead of leaving them out
-    for cup in CUPS:
+    for cup in CUP_TYPES:
         if cup not in runs.calibrations:
             reason = (NM_CALIBRATION_FAILED.format(cup=cup, error=runs.failed[cup]) if cup in runs.failed
                       else NM_CUP.format(cup=cup, cups=cups_txt))
