@@ -9,7 +9,7 @@ import pytest
 from tactilereflex_gym.sim import liquid as lq
 from tactilereflex_gym.sim import piper_arm, scene
 from tactilereflex_gym.sim.cup import ERR_BAD_SPEC, SOFT_CUP, CupSpec
-from tactilereflex_gym.sim.world import SimWorld
+from tactilereflex_gym.sim.world import SimWorld, grasped_hold
 
 
 def test_dh_matches_piper_sdk_and_mujoco():
@@ -38,6 +38,30 @@ def test_home_pose_puts_pads_around_cup():
         y_axis = data.site(s).xmat.reshape(3, 3)[:, 1]
         np.testing.assert_allclose(y_axis, [0, 0, -1], atol=1e-4)
     assert data.ten_length[model.tendon("stroke").id] == pytest.approx(0.07, abs=1e-6)
+
+
+def test_a_held_pose_does_not_sag_and_the_pads_close_where_intended():
+    """Every moving body is gravity-compensated like the Piper's controller, the gripper too: the
+    grip centre holds the home pose to 0.1 mm over seconds, open and when closed on the cup."""
+    world = SimWorld("soft", 45.0)
+    site = world.model.site("grip_center").id
+    world.step(3.0)
+    np.testing.assert_allclose(world.data.site_xpos[site], scene.GRASP_POS, atol=1e-4)
+    held = grasped_hold("soft", 45.0, effort=1200.0, remove_support=False, settle_s=2.0)
+    np.testing.assert_allclose(held.data.site_xpos[site], scene.GRASP_POS, atol=1e-4)
+    # each pad's contact centre sits at its own centre (site frame): the grasp is where it was meant
+    # (without compensation on the gripper it sat 0.35 mm off, the grip 1.9 mm low)
+    np.testing.assert_allclose(held.last["pad_cop_m"], 0.0, atol=1e-4)
+
+
+def test_link_inertials_follow_the_urdf():
+    """Moving mass 2.2 kg (URDF links 1-8), each link's inertia positive definite as compiled."""
+    model = scene.build_model("soft", 0.0)
+    arm = [model.body(f"link{i}").id for i in range(1, 7)]
+    subtree = float(model.body_subtreemass[arm[0]])
+    assert subtree == pytest.approx(sum(m for m, _, _ in piper_arm.LINK_INERTIALS) + 2 * piper_arm.FINGER_MASS)
+    assert subtree == pytest.approx(2.2, abs=0.06)
+    assert all(np.all(model.body_inertia[b] > 0) for b in arm)
 
 
 def test_cup_spec_validation_names_the_parameter():

@@ -24,9 +24,29 @@ JOINT_LIMITS = PIPER_JOINT_LIMITS_RAD
 JOINT_NAMES = tuple(f"joint{i}" for i in range(1, 7))
 ARM_ACTUATORS = tuple(f"act_joint{i}" for i in range(1, 7))
 
-# Link masses (kg) of a ~4 kg arm; gravity is compensated (``gravcomp``) like the Piper's own
-# controller does, so the values only shape the dynamics the position servos see.
-LINK_MASSES = (0.7, 1.0, 0.7, 0.4, 0.3, 0.2)
+# Link inertials (mass kg, centre of mass m and full inertia kg m^2 "ixx iyy izz ixy ixz iyz", both
+# in this model's DH link frames) from the AgileX Piper URDF (piper_ros, piper_description) as
+# MuJoCo Menagerie's agilex_piper/piper.xml (MIT licence) carries it, moved from its URDF link frames
+# into ours by the fixed transforms between the two chains (constant to 4e-5 m over random
+# configurations; link 6 to 2.5e-3 m, Menagerie's 1.4 mm flange offset). Link 6 holds the gripper
+# housing, as in the URDF; the URDF's link 5 and 6 inertias are its own 1e-3 placeholders.
+# docs/simulator.md ("Arm") gives the derivation. Gravity is compensated (``gravcomp``) on every
+# moving body, like the Piper's own controller does, so these values shape only the dynamics the
+# position servos see.
+LINK_INERTIALS = (
+    (0.097868, (0.000310283, -0.00131676, -0.00922875),
+     (9.24968e-05, 7.76684e-05, 8.24589e-05, -1.09156e-07, 9.91287e-07, 1.9748e-06)),
+    (0.290889, (0.147794, -0.0173929, 0.00175273),
+     (0.000150191, 0.00172677, 0.00177546, 8.59374e-05, -1.08671e-06, -9.93026e-07)),
+    (0.290848, (-0.0156614, -0.104473, 0.000510642),
+     (0.000221769, 0.000100862, 0.000241923, -7.57419e-06, 6.37215e-07, 8.16983e-07)),
+    (0.127087, (-0.000278113, 0.00104109, -0.0047151),
+     (3.82012e-05, 4.87049e-05, 4.10592e-05, -4.91518e-08, -4.89595e-08, -6.72384e-08)),
+    (0.144711, (-9.78536e-05, -0.0566921, -0.00194728), (0.001, 0.001, 0.001, 0.0, 0.0, 0.0)),
+    (1.2, (0.00192225, 0.0110555, 0.0315574), (0.001, 0.001, 0.001, 0.0, 0.0, 0.0)),
+)
+FINGER_MASS = 0.0264823
+"""Each finger (URDF link7 / link8), pad included."""
 ARM_KP = (400.0, 400.0, 300.0, 100.0, 100.0, 60.0)
 """Joint servo stiffness (N*m/rad); critically damped with ARM_KV."""
 ARM_KV = (40.0, 40.0, 30.0, 8.0, 8.0, 5.0)
@@ -96,7 +116,8 @@ def arm_xml(gripper_xml: str, base_pos=(0.0, 0.0, 0.0)) -> str:
         inner = (
             f'<body name="link{i + 1}" pos="{_fmt(pos if i > 0 else np.asarray(base_pos) + pos)}" '
             f'quat="{_fmt(quat)}" gravcomp="1">'
-            f'<inertial pos="{_fmt(child_pos / 2)}" mass="{LINK_MASSES[i]}" diaginertia="0.002 0.002 0.002"/>'
+            f'<inertial pos="{_fmt(LINK_INERTIALS[i][1])}" mass="{LINK_INERTIALS[i][0]}" '
+            f'fullinertia="{_fmt(LINK_INERTIALS[i][2])}"/>'
             f'<joint name="{JOINT_NAMES[i]}" axis="0 0 1" range="{lo} {hi}" armature="{ARM_ARMATURE[i]}" '
             f'damping="0.5"/>{vis}{inner}</body>'
         )

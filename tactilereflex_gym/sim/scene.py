@@ -18,7 +18,7 @@ import numpy as np
 from tactilereflex_gym.sim import conventions as cv
 from tactilereflex_gym.sim.cup import CupSpec, cup_spec
 from tactilereflex_gym.sim.ik import solve_ik
-from tactilereflex_gym.sim.piper_arm import JOINT_NAMES, arm_actuators_xml, arm_xml
+from tactilereflex_gym.sim.piper_arm import FINGER_MASS, JOINT_NAMES, arm_actuators_xml, arm_xml
 
 EFFORT_TO_FORCE = 1.0e-3
 """Grip force per Piper effort count (N/count): effort 1200 -> 1.2 N, 5000 -> 5.0 N per pad.
@@ -31,6 +31,8 @@ The creep biased the slow CoP reference by ~3 px and masked release dips (docs/c
 PAD_Z = 0.115
 """Distance of the pad centres from the flange along the approach axis (m)."""
 PAD_THICK = 0.003
+PAD_MASS = 0.005
+"""Gel pad mass (kg), part of the finger's URDF mass (``FINGER_MASS``)."""
 GRIPPER_KP = 10000.0
 """Stiffness of the stroke position servo (N/m of stroke)."""
 GRIPPER_KV = 100.0
@@ -72,25 +74,26 @@ def gripper_xml() -> str:
     pad_common = (
         f'type="box" size="{cv.GEL_FLAT_HALF_LEN} {PAD_THICK / 2} {gz}" group="2" contype="4" conaffinity="2" condim="6" '
         f'friction="0.1 0.0001 0.0001" solref="{_f(CONTACT_SOLREF)}" solimp="{_f(CONTACT_SOLIMP)}" '
-        'rgba="0.2 0.2 0.25 1" mass="0.005"'
+        f'rgba="0.2 0.2 0.25 1" mass="{PAD_MASS}"'
     )
     fingers = []
     for side, sgn, xy in (("left", 1, "0 0 -1 1 0 0"), ("right", -1, "0 0 1 1 0 0")):
         fingers.append(
-            f'<body name="finger_{side}" pos="0 0 {PAD_Z}">'
+            f'<body name="finger_{side}" pos="0 0 {PAD_Z}" gravcomp="1">'
             f'<joint name="finger_{side}" type="slide" axis="0 {sgn} 0" range="0 0.035" armature="0.1" damping="20"/>'
             f'<geom name="pad_{side}" pos="0 {sgn * PAD_THICK / 2} 0" {pad_common}/>'
             f'<geom pos="0 {sgn * PAD_THICK / 2} 0" type="box" size="{gx} {PAD_THICK / 2} {gz}" group="1" '
             'contype="0" conaffinity="0" rgba="0.2 0.2 0.25 1" mass="0"/>'
             f'<geom type="box" pos="0 {sgn * (PAD_THICK + 0.004)} -0.03" size="0.012 0.004 0.045" group="1" '
-            'contype="0" conaffinity="0" rgba="0.15 0.15 0.15 1" mass="0.02"/>'
+            f'contype="0" conaffinity="0" rgba="0.15 0.15 0.15 1" mass="{FINGER_MASS - PAD_MASS:.9g}"/>'
             f'<site name="tactile_{side}" pos="0 0 0" xyaxes="{xy}" size="0.002" group="4"/>'
             "</body>"
         )
     return (
-        '<body name="gripper" pos="0 0 0">'
+        # the housing's mass is link 6's (URDF); gravcomp as on the arm, so the grip does not sag
+        '<body name="gripper" pos="0 0 0" gravcomp="1">'
         '<geom type="box" pos="0 0 0.03" size="0.03 0.045 0.03" group="1" contype="0" conaffinity="0" '
-        'rgba="0.1 0.1 0.1 1" mass="0.3"/>'
+        'rgba="0.1 0.1 0.1 1" mass="0"/>'
         f'<site name="{cv.GRIP_SITE}" pos="0 0 {PAD_Z}" size="0.003" group="4"/>' + "".join(fingers) + "</body>"
     )
 
