@@ -31,6 +31,13 @@ PIPER_JOINT_LIMITS_RAD = (
 )
 """Joint limits of the Piper (piper_sdk's C_PiperParamManager / JointCtrl docs), radians: the sim arm
 and the real env share them, so both have the same action space."""
+PIPER_HOME_QPOS = (0.0, 1.2394968704395724, -0.1293113420836361, 0.0, -1.0229189975418538, 0.0)
+"""Where both envs reset the arm (rad, piper_sdk's joint zero of firmware S-V1.6-3 and later,
+``dh_is_offset = 1``): the grip centre 0.30 m in front of the base and 0.20 m above it (flange at
+(185, 0, 200) mm), approach axis horizontal along base x, the sensors' image y along gravity, the
+gripper open. It is the sim's inverse kinematics for that grip pose (``sim.scene.solve_home_qpos``,
+which a test checks against these numbers), so a policy trained in simulation starts on the robot
+where it started in training."""
 
 ERR_NO_CONTRACT = (
     "{env} does not declare the gripper/tactile contract: it needs a `gripper_tactile_contract` "

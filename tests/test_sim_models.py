@@ -6,6 +6,7 @@ import mujoco
 import numpy as np
 import pytest
 
+from tactilereflex_gym.contract import PIPER_HOME_QPOS
 from tactilereflex_gym.sim import liquid as lq
 from tactilereflex_gym.sim import piper_arm, scene
 from tactilereflex_gym.sim.cup import ERR_BAD_SPEC, SOFT_CUP, CupSpec
@@ -38,6 +39,12 @@ def test_home_pose_puts_pads_around_cup():
         y_axis = data.site(s).xmat.reshape(3, 3)[:, 1]
         np.testing.assert_allclose(y_axis, [0, 0, -1], atol=1e-4)
     assert data.ten_length[model.tendon("stroke").id] == pytest.approx(0.07, abs=1e-6)
+
+
+def test_the_shared_home_pose_is_the_sims_inverse_kinematics():
+    np.testing.assert_allclose(scene.solve_home_qpos(), PIPER_HOME_QPOS, atol=1e-9)
+    flange = piper_arm.dh_forward(np.asarray(PIPER_HOME_QPOS))
+    np.testing.assert_allclose(flange[:3, 3], [0.185, 0.0, 0.200], atol=1e-6)
 
 
 def test_a_held_pose_does_not_sag_and_the_pads_close_where_intended():

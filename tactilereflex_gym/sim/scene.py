@@ -9,12 +9,12 @@ tactile image y axes point along gravity.
 
 from __future__ import annotations
 
-import functools
 import math
 
 import mujoco
 import numpy as np
 
+from tactilereflex_gym.contract import PIPER_HOME_QPOS
 from tactilereflex_gym.sim import conventions as cv
 from tactilereflex_gym.sim.cup import CupSpec, cup_spec
 from tactilereflex_gym.sim.ik import solve_ik
@@ -202,9 +202,14 @@ def _assemble(arm: str, world_extra: str, support: str = "", n_extra_act: str = 
 </mujoco>"""
 
 
-@functools.lru_cache(maxsize=1)
 def home_qpos() -> tuple[float, ...]:
-    """Arm joint angles putting the grip centre at ``GRASP_POS`` with orientation ``GRASP_MAT``."""
+    """The arm's home pose, shared with the real env (:data:`~tactilereflex_gym.contract.PIPER_HOME_QPOS`)."""
+    return PIPER_HOME_QPOS
+
+
+def solve_home_qpos() -> tuple[float, ...]:
+    """Arm joint angles putting the grip centre at ``GRASP_POS`` with orientation ``GRASP_MAT``
+    (the inverse kinematics that ``PIPER_HOME_QPOS`` was taken from)."""
     model = mujoco.MjModel.from_xml_string(_assemble(arm_xml(gripper_xml()), ""))
     jids = np.array([model.joint(n).id for n in JOINT_NAMES])
     q0 = np.array([0.0, 1.0, -1.0, 0.0, 0.0, 0.0])
