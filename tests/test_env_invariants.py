@@ -13,7 +13,7 @@ import pytest
 from gymnasium import spaces
 from gymnasium.utils.env_checker import check_env
 
-from tactilereflex_gym.contract import EFFORT_MAX, STROKE_MAX_M
+from tactilereflex_gym.contract import EFFORT_MAX, PIPER_HOME_QPOS, STROKE_MAX_M
 from tactilereflex_gym.envs import ENV_IDS, register_envs
 from tactilereflex_gym.sim.tactile import TactileConfig
 
@@ -69,6 +69,16 @@ def test_spaces_follow_the_contract(env_id):
         obs, _, term, trunc, info = env.step(_hold_action(env))
         assert obs_space.contains(obs) and isinstance(term, bool) and isinstance(trunc, bool)
         assert "is_success" in info
+
+
+@pytest.mark.parametrize("env_id", sorted(ENV_IDS))
+def test_every_env_resets_the_arm_to_the_shared_home_pose(env_id):
+    """Sim and real start from one pose (contract.PIPER_HOME_QPOS), open: a policy trained in
+    simulation starts on the robot where it started in training."""
+    with made(env_id) as env:
+        obs, _ = env.reset(seed=0)
+        np.testing.assert_allclose(obs["arm_qpos"], PIPER_HOME_QPOS, atol=2e-3)
+        assert obs["gripper"][0] == pytest.approx(STROKE_MAX_M, abs=1e-3)
 
 
 @pytest.mark.parametrize("env_id", SIM_IDS)

@@ -8,7 +8,7 @@ import pytest
 
 from tactilereflex_gym.contract import PIPER_JOINT_LIMITS_RAD, GripperTactileContract, missing_contract_parts
 from tactilereflex_gym.envs.piper_config import ERR_ARM_MODE, PiperConfig
-from tactilereflex_gym.envs.piper_env import PiperEnv
+from tactilereflex_gym.envs.piper_env import ERR_FIRMWARE_JOINT_ZERO, WARN_FIRMWARE_UNKNOWN, PiperEnv
 from tactilereflex_gym.hardware.cameras import ERR_CAMERA_OPEN
 from tactilereflex_gym.hardware.frames import PlaybackSource
 from tactilereflex_gym.hardware.piper_link import CAN_UP_HINT
@@ -214,3 +214,23 @@ def test_env_pickles_as_its_config():
     clone = pickle.loads(pickle.dumps(env))
     assert isinstance(clone, PiperEnv) and clone is not env
     assert clone.config == env.config and clone.link.channel == "can3" and not clone._connected
+
+
+def test_connect_reads_the_firmware_and_refuses_an_older_joint_zero(no_leaks):
+    with simulated_env(watchdog=RELAXED) as (env, _node, _scene):
+        env.reset(seed=0)
+        assert env.firmware == "S-V1.6-3"
+    with simulated_env(watchdog=RELAXED, node_kwargs={"firmware": "S-V1.5-1"}) as (env, node, _scene):
+        with pytest.raises(RuntimeError) as err:
+            env.reset(seed=0)
+        assert str(err.value) == ERR_FIRMWARE_JOINT_ZERO.format(text="S-V1.5-1")
+        assert not env.link.connected  # refused before anything was enabled or moved
+        assert node.snapshot().n_joint_cmds == 0
+
+
+def test_an_unreadable_firmware_version_is_a_warning(no_leaks):
+    with simulated_env(watchdog=RELAXED, node_kwargs={"firmware": ""}) as (env, _node, _scene):
+        with pytest.warns(UserWarning) as caught:
+            env.reset(seed=0)
+        assert WARN_FIRMWARE_UNKNOWN.format(text=None) in [str(w.message) for w in caught]
+        assert env.firmware is None

@@ -13,6 +13,7 @@ import numpy as np
 from tactilereflex_gym.contract import (
     DEFAULT_CONTROL_HZ,
     EFFORT_MAX,
+    PIPER_HOME_QPOS,
     PIPER_JOINT_LIMITS_RAD,
     STROKE_MAX_M,
     check_control_hz,
@@ -24,9 +25,6 @@ ERR_ARM_MODE = "arm_mode={mode!r}: the real env supports 'joint' only (absolute 
 ERR_CAMERAS = "cameras must be a (left, right) pair of device indices, paths, video files or FrameSources; got {got!r}"
 ERR_LIMITS = "joint_limits must be 6 (low, high) pairs in rad with low < high; got {got!r}"
 ERR_UNKNOWN_OPTION = "unknown PiperEnv option(s) {names}; PiperConfig has {known}"
-
-DEFAULT_HOME = (0.0, 0.4, -0.6, 0.0, 0.2, 0.0)
-"""Home pose (rad): inside all joint limits, gripper in front of the base."""
 
 
 @dataclass(frozen=True)
@@ -75,7 +73,7 @@ class PiperConfig:
     """Newtons of grip force per effort count, for ``info["gripper_force_n"]``; the default is the
     simulator's (``sim.scene.EFFORT_TO_FORCE``, 1200 counts -> 1.2 N); measure yours with a force
     gauge between the fingers."""
-    home_qpos: tuple[float, ...] = DEFAULT_HOME
+    home_qpos: tuple[float, ...] = PIPER_HOME_QPOS
     """Where reset() moves the arm (with the gripper open)."""
     home_on_reset: bool = True
     max_episode_s: float = 60.0

@@ -38,6 +38,7 @@ from gymnasium import spaces
 
 from tactilereflex_gym.contract import EFFORT_MAX, STROKE_MAX_M, GripperTactileContract
 from tactilereflex_gym.envs.piper_config import PiperConfig
+from tactilereflex_gym.hardware import protocol as P
 from tactilereflex_gym.hardware.cameras import TactilePair, make_frame_source
 from tactilereflex_gym.hardware.piper_link import PiperLink
 from tactilereflex_gym.hardware.units import clip_gripper, clip_joints
@@ -50,6 +51,15 @@ ERR_RESET_FAULT = "cannot start an episode: {reason}. Fix the cause (see docs/re
 ERR_NOT_CONNECTED = "PiperEnv is not connected: call reset() (or connect()) before step()"
 ERR_SUCCESS_LABEL = "label_success({value!r}): the label must be True, False or None (unknown)"
 WARN_STEP_AFTER_END = "step() called after the episode ended ({reason}); call reset()"
+ERR_FIRMWARE_JOINT_ZERO = (
+    "Piper firmware {text} measures j2 and j3 from an older joint zero (2 deg away; the flange lands ~10 mm "
+    "off the model's pose for the same joint values). The sim and this env use the zero of firmware "
+    "S-V1.6-3 and later (piper_sdk dh_is_offset = 1): update the arm's firmware (docs/real_robot.md)"
+)
+WARN_FIRMWARE_UNKNOWN = (
+    "the Piper did not report a readable firmware version (got {text!r}): cannot check that its joint zero is "
+    "the model's (firmware S-V1.6-3 and later); verify the firmware before trusting poses from simulation"
+)
 
 QPOS_MARGIN = 0.1
 """rad beyond the joint limits that the arm_qpos observation bounds allow (as in sim_base)."""
@@ -129,6 +139,7 @@ class PiperEnv(gymnasium.Env, gymnasium.utils.EzPickle):
         self._last_clipped: dict = {}
         self._overruns = 0
         self._success: bool | None = None
+        self.firmware: str | None = None  # the arm's version text once connected (None: no answer)
 
     # ------------------------------------------------------------------ lifecycle
     def connect(self) -> None:
@@ -141,10 +152,25 @@ class PiperEnv(gymnasium.Env, gymnasium.utils.EzPickle):
         self.cameras.start()
         try:
             self.link.connect()
+            self.firmware = self._check_firmware()
         except Exception:
+            self.link.disconnect()
             self.cameras.stop()
             raise
         self._connected = True
+
+    def _check_firmware(self) -> str | None:
+        """Refuse firmware whose joint zero is not the model's; warn when the version is unknown."""
+        text = self.link.firmware_version()
+        version = P.parse_firmware(text) if text else None
+        if version is None:
+            log.warning(WARN_FIRMWARE_UNKNOWN.format(text=text))
+            warnings.warn(WARN_FIRMWARE_UNKNOWN.format(text=text), stacklevel=3)
+        elif version < P.FIRMWARE_JOINT_ZERO_MIN:
+            raise RuntimeError(ERR_FIRMWARE_JOINT_ZERO.format(text=text))
+        else:
+            log.info("PiperEnv: firmware %s", text)
+        return text
 
     def enable(self) -> None:
         """Enable motors and gripper (CAN control, MOVE J), start the watchdog."""

@@ -182,6 +182,19 @@ class PiperLink:
             )
         log.info("Piper on %s answers", self.channel)
 
+    def firmware_version(self, timeout: float = 0.5) -> str | None:
+        """The firmware text the arm answers a version query with (e.g. ``"S-V1.6-3"``), or None when
+        it does not answer within ``timeout`` s (piper_sdk's query and parser, CAN id 0x4AF)."""
+        sdk = self._require()
+        sdk.SearchPiperFirmwareVersion()
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            version = sdk.GetPiperFirmwareVersion()
+            if isinstance(version, str):
+                return version
+            time.sleep(0.01)
+        return None
+
     def enable(self, timeout: float = 2.0) -> None:
         """Enable all motors and the gripper, select CAN control in joint (MOVE J) mode."""
         sdk = self._require()

@@ -6,6 +6,7 @@ decodes them with :mod:`struct` so that it does not depend on the SDK's parser.
 
 from __future__ import annotations
 
+import re
 import struct
 
 # --- commands (host -> arm) ---
@@ -21,6 +22,11 @@ ID_JOINT_FEEDBACK = (0x2A5, 0x2A6, 0x2A7)  # int32 pairs, 0.001 deg
 ID_GRIPPER_FEEDBACK = 0x2A8  # int32 stroke 0.001 mm, int16 effort 0.001 N*m, u8 status bits
 ID_DRIVER_HIGH = tuple(range(0x251, 0x257))
 ID_DRIVER_LOW = tuple(range(0x261, 0x267))  # u16 volt 0.1 V, i16 foc temp, i8 motor temp, u8 status, u16 current
+
+ID_FIRMWARE = 0x4AF  # query: u8 0x01; answer: ASCII text frames holding "S-V<major>.<minor>-<patch>"
+FIRMWARE_JOINT_ZERO_MIN = (1, 6, 3)
+"""Oldest firmware whose joint zero is the one the model uses (piper_sdk ``dh_is_offset = 1``): on
+older firmware j2 and j3 are measured from a zero 2 deg away and the flange lands ~10 mm elsewhere."""
 
 FEEDBACK_IDS = (ID_ARM_STATUS, *ID_JOINT_FEEDBACK, ID_GRIPPER_FEEDBACK, *ID_DRIVER_LOW)
 LIVENESS_IDS = (*ID_JOINT_FEEDBACK, ID_GRIPPER_FEEDBACK)
@@ -139,3 +145,9 @@ def unpack_driver_low(data: bytes) -> tuple[int, int, int, int, int]:
 def fault_names(status: int, table: dict[int, str]) -> list[str]:
     """Names of the fault bits set in ``status``."""
     return [name for bit, name in table.items() if status & (1 << bit)]
+
+
+def parse_firmware(text: str) -> tuple[int, int, int] | None:
+    """``(major, minor, patch)`` of a Piper firmware string such as ``"S-V1.6-3"``; None if unreadable."""
+    m = re.search(r"S-V(\d+)\.(\d+)-(\d+)", text or "")
+    return None if m is None else (int(m[1]), int(m[2]), int(m[3]))

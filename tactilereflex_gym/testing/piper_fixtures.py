@@ -46,18 +46,19 @@ def sdk_singletons(prefix: str = CHANNEL_PREFIX) -> list[str]:
 
 @contextmanager
 def simulated_env(tactile_size: tuple[int, int] = (120, 160), seed: int = 0, fps: float = 30.0,
-                  scene_kwargs: dict | None = None, **env_kwargs) -> Iterator[tuple]:
+                  scene_kwargs: dict | None = None, node_kwargs: dict | None = None,
+                  **env_kwargs) -> Iterator[tuple]:
     """(PiperEnv, SimulatedPiperNode, SyntheticGraspScene) on a fresh virtual channel; all closed after."""
     import numpy as np
 
-    from tactilereflex_gym.envs.piper_config import DEFAULT_HOME
+    from tactilereflex_gym.contract import PIPER_HOME_QPOS
     from tactilereflex_gym.envs.piper_env import PiperEnv
     from tactilereflex_gym.hardware.frames import RenderedSource
     from tactilereflex_gym.testing.grasp_scene import SyntheticGraspScene
     from tactilereflex_gym.testing.sim_node import SimulatedPiperNode
 
     ch = unique_channel("env")
-    node = SimulatedPiperNode(ch, initial_q=np.asarray(DEFAULT_HOME)).start()
+    node = SimulatedPiperNode(ch, initial_q=np.asarray(PIPER_HOME_QPOS), **(node_kwargs or {})).start()
     env = None
     try:
         scene = SyntheticGraspScene(node, shape=tactile_size, seed=seed, **(scene_kwargs or {}))

@@ -13,6 +13,7 @@ Use the ``virtual`` interface in tests and dry runs; the node is just another bu
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import threading
 import time
@@ -86,16 +87,20 @@ class SimulatedPiperNode:
         gripper_compliance: float = 2e-7,
         initial_q: np.ndarray | None = None,
         slow_divider: int = 10,
+        firmware: str = "S-V1.6-3",
     ) -> None:
         """``joint_speed`` rad/s, ``gripper_speed`` m/s; ``object_width`` m (None: nothing in the hand);
         ``gripper_compliance`` m per effort count of squeeze past first contact; status and driver
-        frames go out every ``slow_divider``-th cycle (the arm sends them at a lower rate too)."""
+        frames go out every ``slow_divider``-th cycle (the arm sends them at a lower rate too);
+        ``firmware`` is the version text the node answers a firmware query (0x4AF) with."""
         self.channel = channel
         self.interface = interface
         self.period = 1.0 / float(feedback_hz)
         self.joint_speed = float(joint_speed)
         self.gripper_speed = float(gripper_speed)
         self.gripper_compliance = float(gripper_compliance)
+        self.firmware = str(firmware)
+        self._firmware_queries = 0
         self._object_width = object_width
         self._lock = threading.Lock()
         self._state = NodeState()
@@ -198,6 +203,9 @@ class SimulatedPiperNode:
 
     def _handle(self, msg: can.Message) -> None:
         arb, data = msg.arbitration_id, bytes(msg.data)
+        if arb == P.ID_FIRMWARE and data[:1] == b"\x01":
+            self._answer_firmware()
+            return
         if len(data) < 8 and arb in (*P.ID_JOINT_CTRL, P.ID_GRIPPER_CTRL):
             return  # a real driver ignores short frames
         with self._lock:
@@ -235,6 +243,15 @@ class SimulatedPiperNode:
                 if s.gripper_enabled:
                     s.stroke_target = min(max(stroke / 1e6, 0.0), 0.07)
                     s.effort_cmd = min(max(effort, 0), 5000)
+
+    def _answer_firmware(self) -> None:
+        # the arm answers in 8-byte ASCII chunks on the query's id (piper_sdk concatenates them)
+        self._firmware_queries += 1
+        text = self.firmware.encode("ascii", errors="replace")
+        for i in range(0, len(text), 8):
+            chunk = text[i : i + 8].ljust(8, b"\x00")
+            with contextlib.suppress(can.CanError):
+                self._bus.send(can.Message(arbitration_id=P.ID_FIRMWARE, data=chunk, is_extended_id=False))
 
     def _integrate(self, dt: float) -> None:
         s = self._state
