@@ -38,8 +38,8 @@ from tactilereflex_gym.reflex.calibration import (
     CalibrationRecording,
     SlipValidation,
     background_dcy,
-    contiguous_runs,
     ema_max,
+    release_dips,
 )
 from tactilereflex_gym.reflex.params import ReflexParams
 from tactilereflex_gym.sim.cup import CUP_TYPES
@@ -172,19 +172,8 @@ def release_dcy_dips(rec: CalibrationRecording, params: ReflexParams) -> tuple[n
     of the release and the unlabelled frames after it where R3 could fire (EMA max S_y below the
     calibrated theta_q). Recomputed here because the core only keeps the dips when its rule
     succeeds (on the hard cup it falls back to another rule and the dips are lost)."""
-    dcy = background_dcy(rec, params.alpha_bg)
     quiet = ema_max(rec.sy_raw, params.alpha, rec.episode) < params.theta_q
-    dips, loud = [], 0
-    for a, b in contiguous_runs(rec.event == "release", rec.episode):
-        end = b
-        while end < len(rec) and rec.event[end] == "none" and rec.episode[end] == rec.episode[a]:
-            end += 1
-        win = dcy[a:end][quiet[a:end]]
-        if np.isfinite(win).any():
-            dips.append(float(np.nanmin(win)))
-        else:
-            loud += 1
-    return np.asarray(dips), loud
+    return release_dips(rec, background_dcy(rec, params.alpha_bg), quiet)
 
 
 def _calibration_rule(params: ReflexParams, name: str) -> tuple[bool, str]:

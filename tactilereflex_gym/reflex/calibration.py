@@ -386,6 +386,22 @@ def ema_max(sy_raw: np.ndarray, alpha: float, episode: np.ndarray) -> np.ndarray
     return out
 
 
+def release_dips(rec: CalibrationRecording, dcy: np.ndarray, quiet: np.ndarray) -> tuple[np.ndarray, int]:
+    """The deepest ``dcy`` of each press-release on the frames where ``quiet`` (R3 could act), over
+    the release and the unlabelled frames after it; and how many releases were never quiet."""
+    dips, loud = [], 0
+    for a, b in contiguous_runs(rec.event == "release", rec.episode):
+        end = b
+        while end < len(rec) and rec.event[end] == "none" and rec.episode[end] == rec.episode[a]:
+            end += 1
+        win = dcy[a:end][quiet[a:end]]
+        if np.isfinite(win).any():
+            dips.append(float(np.nanmin(win)))
+        else:
+            loud += 1
+    return np.asarray(dips), loud
+
+
 def background_dcy(rec: CalibrationRecording, alpha_bg: float) -> np.ndarray:
     """dC_y as the controller sees it with background tracking only (release not yet calibrated).
 
@@ -536,22 +552,12 @@ def calibrate_thresholds(
     # one left once the gel has settled, in the event window (the release and the unlabelled
     # frames after it, up to the next event).
     dcy = background_dcy(rec, base.alpha_bg)
-    quiet = ema_max(rec.sy_raw, base.alpha, rec.episode) < theta_q
     static_dcy = dcy[static & np.isfinite(dcy)]
     samples["static_dcy"] = static_dcy
-    dips = []
-    n_release, n_loud = 0, 0
-    for a, b in contiguous_runs(rec.event == "release", rec.episode):
-        n_release += 1
-        end = b
-        while end < len(rec) and rec.event[end] == "none" and rec.episode[end] == rec.episode[a]:
-            end += 1
-        win = dcy[a:end][quiet[a:end]]
-        if np.isfinite(win).any():
-            dips.append(float(np.nanmin(win)))
-        else:
-            n_loud += 1
-    samples["release_dips"] = np.asarray(dips)
+    dips, n_loud = release_dips(rec, dcy, ema_max(rec.sy_raw, base.alpha, rec.episode) < theta_q)
+    n_release = len(dips) + n_loud
+    samples["release_dips"] = dips
+    dips = dips.tolist()
     theta_c = base.theta_c
     if dips and static_dcy.size:
         noise_c = min(percentile(static_dcy, 0.1, "theta_c noise"), 0.0)
