@@ -15,8 +15,7 @@ import numpy as np
 import pytest
 
 from tactilereflex_gym.cli import build_parser, main
-from tactilereflex_gym.experiments import fidelity, fidelity_reference, fidelity_stats, scorecard
-from tactilereflex_gym.experiments import phase1_calibration as ph1
+from tactilereflex_gym.experiments import fidelity, fidelity_stats, scorecard
 from tactilereflex_gym.experiments.common import ExperimentResult, TrialResult, TrialSpec, shipped_params_path
 from tactilereflex_gym.experiments.episode import STATE_CODES
 from tactilereflex_gym.experiments.fidelity_reference import REFERENCES, Reference
@@ -30,7 +29,7 @@ from tactilereflex_gym.experiments.fidelity_stats import (
     release_dcy_dips,
 )
 from tactilereflex_gym.reflex.calibration import CalibrationRecording, calibrate_thresholds
-from tactilereflex_gym.reflex.params import PAPER_TABLE_V, ReflexParams
+from tactilereflex_gym.reflex.params import ReflexParams
 
 HZ = 12.0
 
@@ -156,22 +155,6 @@ def test_reference_covers_every_cell_of_the_five_tables():
                  "cross/liftoff_peak/hard", "separation/push_min/hard", "cross/release_dcy/soft",
                  "cross/release_dcy/hard", "cross/sy_p95/soft", "cross/fn_static/hard"):
         assert stat in keys
-
-
-def test_reference_agrees_with_the_phase1_comparison_constants():
-    ref = fidelity_reference.by_key()
-    for cup, values in PAPER_TABLE_V.items():
-        for name, v in values.items():
-            assert ref[f"thresholds/{name}/{cup}"].value == pytest.approx(v)
-    for cup, sep in ph1.PAPER_SY_SEPARATION.items():
-        assert ref[f"separation/noise_p95/{cup}"].value == pytest.approx(sep["noise_p95"])
-        assert ref[f"separation/liftoff_min/{cup}"].value == pytest.approx(sep["liftoff"][0])
-        assert ref[f"separation/push_min/{cup}"].value == pytest.approx(sep["push"][0])
-    for cup, (lo, hi) in ph1.PAPER_LIFTOFF_PEAKS.items():
-        assert (ref[f"cross/liftoff_peak/{cup}"].lo, ref[f"cross/liftoff_peak/{cup}"].hi) == (lo, hi)
-    for cup, (lo, hi) in ph1.PAPER_RELEASE_DCY.items():
-        r = ref[f"cross/release_dcy/{cup}"]
-        assert (r.lo, r.hi) == (-hi, -lo)  # magnitudes
 
 
 def test_reference_validates_its_bounds():

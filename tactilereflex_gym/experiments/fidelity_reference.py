@@ -23,6 +23,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from tactilereflex_gym.reflex.params import PAPER_TABLE_V
+
 ERR_KIND = "reference {key!r}: unknown kind {kind!r} (choose from {choices})"
 ERR_BOUNDS = "reference {key!r}: kind {kind!r} needs {needs}"
 ERR_DUPLICATE = "duplicate reference key {key!r}"
@@ -103,8 +105,8 @@ def _build() -> list[Reference]:
     add = refs.append
     thr = "tab:thresholds"
     # --- tab:thresholds (Sec. III-C; repeated at the start of Sec. IV)
-    for cup, th in (("soft", (0.20, 0.12, -10.0, 45.0, 1.3)), ("hard", (0.20, 0.10, -3.5, 100.0, 5.5))):
-        ts, tq, tc, fl, fs = th
+    for cup, th in PAPER_TABLE_V.items():
+        ts, tq, tc, fl, fs = (th[k] for k in ("theta_s", "theta_q", "theta_c", "f_lim", "f_stop"))
         add(_pt(f"thresholds/theta_s/{cup}", "slip threshold θ_s", thr, "tab:thresholds; Exp. 2", ts, f"{ts:.2f}",
                 cup=cup, unit="px/frame"))
         add(_pt(f"thresholds/theta_q/{cup}", "quiet-shear threshold θ_q", thr, "tab:thresholds; Exp. 1", tq,

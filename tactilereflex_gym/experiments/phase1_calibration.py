@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 
 from tactilereflex_gym.contract import control_hz_of
+from tactilereflex_gym.experiments import fidelity_reference
 from tactilereflex_gym.experiments.common import ERR_UNKNOWN_CUP
 from tactilereflex_gym.reflex import ReflexParams, TactileProxies, write_calibration
 from tactilereflex_gym.reflex.calibration import (
@@ -62,16 +63,25 @@ ERR_ENV_MISSING = (
     "`tactilereflex calibrate --real` on the robot"
 )
 
-# --- the paper's reported values (for the side-by-side comparison only; never used as thresholds)
+# --- the paper's reported values (for the side-by-side comparison only; never used as thresholds),
+# from the one table of the paper's numbers that the fidelity scorecard also uses
+_PAPER = fidelity_reference.by_key()
 PAPER_SY_SEPARATION: dict[str, dict[str, Any]] = {
-    "soft": {"noise_p95": 0.112, "liftoff": (0.429, "3.8x", "11"), "push": (0.207, "---", ">=55")},
-    "hard": {"noise_p95": 0.083, "liftoff": (0.204, "2.4x", "7"), "push": (0.201, "---", "45")},
+    cup: {
+        "noise_p95": _PAPER[f"separation/noise_p95/{cup}"].value,
+        "liftoff": (_PAPER[f"separation/liftoff_min/{cup}"].value, _PAPER[f"separation/liftoff_snr/{cup}"].paper_text,
+                    _PAPER[f"separation/liftoff_n/{cup}"].paper_text),
+        "push": (_PAPER[f"separation/push_min/{cup}"].value, "---", _PAPER[f"separation/push_n/{cup}"].paper_text),
+    }
+    for cup in CUP_TYPES
 }
 """Paper table ``tab:sy_separation``: noise P95 and, per slip source, (weakest peak, SNR, N)."""
-PAPER_LIFTOFF_PEAKS = {"soft": (0.43, 0.77), "hard": (0.20, 0.63)}
+PAPER_LIFTOFF_PEAKS = {cup: (_PAPER[f"cross/liftoff_peak/{cup}"].lo, _PAPER[f"cross/liftoff_peak/{cup}"].hi)
+                       for cup in CUP_TYPES}
 """Paper table ``tab:cross_material``: range of liftoff S_y peaks."""
-PAPER_RELEASE_DCY = {"soft": (-29.0, -10.0), "hard": (-3.6, -3.0)}
-"""Paper Exp. 3: range of dC_y in press-release trials (px)."""
+PAPER_RELEASE_DCY = {cup: (-_PAPER[f"cross/release_dcy/{cup}"].hi, -_PAPER[f"cross/release_dcy/{cup}"].lo)
+                     for cup in CUP_TYPES}
+"""Paper Exp. 3: range of dC_y in press-release trials (px; the reference holds magnitudes)."""
 
 MIN_NOISE_FRAMES = 8
 PROTOCOL_VOLUME_ML = 45.0
