@@ -111,7 +111,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--tilt-range-deg", type=float, nargs=2, default=(90.0, 120.0))
     p.add_argument("--env-id", default="TactileReflex/Pour-v0", help="gymnasium id, or 'stub'")
     p.add_argument("--env-kwargs", default="{}", help="JSON object of env kwargs (cup, volume_ml, ...)")
-    p.add_argument("--params", default="soft", help="reflex parameters: preset or calibrated JSON path")
+    p.add_argument("--params", default=None, help="reflex parameters: calibrated JSON path or preset "
+                   "(default: the env's shipped calibration)")
     p.add_argument("--reflex", choices=("on", "off"), default="on")
     p.add_argument("--obs", choices=("tactile", "lowdim"), default="tactile")
     p.add_argument("--tactile-size", type=int, nargs=2, default=(48, 64), metavar=("H", "W"))

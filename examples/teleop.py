@@ -26,7 +26,8 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--cup", choices=("soft", "hard"), default="soft")
     p.add_argument("--volume-ml", type=float, default=45.0)
-    p.add_argument("--params", default="soft", help="reflex parameters: preset or calibrated JSON path")
+    p.add_argument("--params", default=None, help="reflex parameters: calibrated JSON path or preset "
+                   "(default: the env's shipped calibration)")
     p.add_argument("--effort", type=float, default=1200.0, help="nominal grasp effort (counts)")
     p.add_argument("--record", default=None, help="save the joint trajectory + intents to this .npz")
     p.add_argument("--seed", type=int, default=0)

@@ -86,6 +86,11 @@ class ContractStubEnv(gym.Env):
         effort = np.array([0.0, 1200.0, 1200.0, 1200.0, 1200.0, 1200.0, 1200.0])
         return JointTrajectory(t, q, stroke, effort, meta={"source": "ContractStubEnv"})
 
+    def default_reflex_params(self) -> str:
+        """The paper's soft-cup preset: these contact blobs are not a sensor model with noise of its own to
+        calibrate, and were drawn to the preset's scale (the wrapper uses this when given no params)."""
+        return "soft"
+
     def tactile_frames(self) -> tuple[np.ndarray, np.ndarray]:
         return self._frames
 

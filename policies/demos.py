@@ -253,7 +253,8 @@ def record_demonstrations(
                 data_format="hdf5",
                 jpeg_encoding=False,
             )
-        params = ReflexParams.resolve(cfg.params).to_dict() if (cfg.reflex or cfg.obs_mode == "lowdim") else None
+        # the parameters the wrapper resolved (the env's shipped calibration when cfg.params is None)
+        params = deploy.params.to_dict() if isinstance(getattr(deploy, "params", None), ReflexParams) else None
         summary = {
             "env_config": cfg.to_dict(),
             "reflex_params": params,

@@ -39,8 +39,9 @@ class LearningEnvConfig:
 
     env_id: str = POUR_ENV_ID
     reflex: bool = True
-    params: str = "soft"
-    """Reflex parameters: a preset name or a JSON path (calibrated file recommended in sim)."""
+    params: str | None = None
+    """Reflex parameters: a calibration file, a preset name, or None for the env's shipped calibration
+    (the MuJoCo envs ship one per cup at 640x480 and for the soft cup at 160x120)."""
     channels: str = "D"
     obs_mode: str = "tactile"
     action_mode: str = "residual"

@@ -39,7 +39,8 @@ def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     p.add_argument("--action-mode", choices=("residual", "absolute"), default="residual")
     p.add_argument("--env-id", default="TactileReflex/Pour-v0", help="gymnasium id, or 'stub' (no MuJoCo)")
     p.add_argument("--env-kwargs", default="{}", help="JSON object of extra env kwargs (cup, volume_ml, ...)")
-    p.add_argument("--params", default="soft", help="reflex parameters: preset name or calibrated JSON path")
+    p.add_argument("--params", default=None, help="reflex parameters: calibrated JSON path or preset name "
+                   "(default: the env's shipped calibration for its cup and tactile resolution)")
     p.add_argument("--channels", default="D")
     p.add_argument("--tactile-size", type=int, nargs=2, default=(48, 64), metavar=("H", "W"))
     p.add_argument("--tactile-resolution", type=int, nargs=2, default=None, metavar=("H", "W"),

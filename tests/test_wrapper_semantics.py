@@ -246,3 +246,23 @@ def test_missing_control_hz_warns_and_defaults():
         env = TactileReflexWrapper(base, params="soft")
     assert env.control_hz == DEFAULT_CONTROL_HZ
     assert TactileReflexWrapper(base, params="soft", control_hz=20.0).control_hz == 20.0
+
+
+def test_default_params_are_the_envs_shipped_calibration_and_the_real_robot_needs_one():
+    from tactilereflex_gym.envs.pour_env import PourEnv
+    from tactilereflex_gym.envs.sim_base import shipped_calibration
+    from tactilereflex_gym.reflex import ReflexParams
+    from tactilereflex_gym.sim.tactile import TactileConfig
+    from tactilereflex_gym.testing.piper_fixtures import RELAXED_LIVENESS, simulated_env
+    from tactilereflex_gym.wrappers.reflex_wrapper import ERR_NO_PARAMS
+
+    wrapped = TactileReflexWrapper(PourEnv(tactile=TactileConfig(width=160, height=120)))
+    assert wrapped.params == ReflexParams.load(shipped_calibration("soft", (120, 160)))
+    # no calibration is shipped at 64x48: refused, never a silent fall-back to typed-in thresholds
+    with pytest.raises(ValueError) as err:
+        TactileReflexWrapper(PourEnv(tactile=TactileConfig(width=64, height=48)))
+    assert str(err.value) == ERR_NO_PARAMS.format(env="PourEnv")
+    with simulated_env(watchdog=RELAXED_LIVENESS) as (real, _node, _scene):
+        with pytest.raises(ValueError, match="tactilereflex calibrate --real"):
+            TactileReflexWrapper(real)
+        assert TactileReflexWrapper(real, params="soft").params == ReflexParams.preset("soft")  # explicit opt-in

@@ -32,7 +32,7 @@ class FrozenEffortWrapper(TactileReflexWrapper):
     def __init__(
         self,
         env: gymnasium.Env,
-        params: ReflexParams | str | Path | None = "soft",
+        params: ReflexParams | str | Path | None = None,
         hold_s: float = 2.0,
         channels: str = "D",
         intent_margin: float = 0.002,

@@ -56,6 +56,12 @@ WARN_DOUBLE_WRAP = (
     "{env} is already wrapped by a TactileReflexWrapper: two reflexes in series would each rewrite the "
     "gripper command; wrap the env once"
 )
+ERR_NO_PARAMS = (
+    "no reflex parameters given and {env} ships no calibration for its tactile sensors: thresholds come "
+    "from the noise-statistics calibration of the sensors in use. Pass params= a calibration file "
+    "(`tactilereflex calibrate`; on the robot `tactilereflex calibrate --real`), or a preset name "
+    "('soft'/'hard': the paper's Table V from its MC-Tac sensors) to opt into those explicitly"
+)
 WARN_NO_CONTROL_HZ = (
     "{env} has no `control_hz` (nor `control_dt`) attribute; assuming {hz} Hz for telemetry time stamps and hold durations "
     "(pass control_hz= to the wrapper to silence this)"
@@ -68,7 +74,11 @@ class TactileReflexWrapper(gymnasium.ActionWrapper, gymnasium.utils.RecordConstr
     Args:
         env: an env whose unwrapped instance declares the gripper/tactile contract
             (:mod:`tactilereflex_gym.contract`).
-        params: ``ReflexParams``, a preset name (``"soft"``/``"hard"``) or a parameters file.
+        params: a calibration (``ReflexParams`` or a parameters file), or a preset name
+            (``"soft"``/``"hard"``: the paper's Table V, measured on its MC-Tac sensors, an explicit
+            choice). ``None`` (default): the env's own calibration (``default_reflex_params()``; the
+            MuJoCo envs ship one per cup and resolution); an env without one (the real robot) is
+            refused with :data:`ERR_NO_PARAMS`.
         channels: reflex channel set ``"A"`` (slip), ``"B"`` (+protect), ``"C"`` (+release), ``"D"`` (all).
         enabled: ``False`` gives pass-through: the policy's command is sent unchanged but the proxies
             are still computed and logged, so comparisons share one code path.
@@ -84,7 +94,7 @@ class TactileReflexWrapper(gymnasium.ActionWrapper, gymnasium.utils.RecordConstr
     def __init__(
         self,
         env: gymnasium.Env,
-        params: ReflexParams | str | Path | None = "soft",
+        params: ReflexParams | str | Path | None = None,
         channels: str = "D",
         enabled: bool = True,
         intent_margin: float = 0.002,
@@ -117,7 +127,7 @@ class TactileReflexWrapper(gymnasium.ActionWrapper, gymnasium.utils.RecordConstr
         self._check_action_space(env)
         self.control_hz = self._resolve_control_hz(base, control_hz)
         self.supervisor = GraspSupervisor(
-            params,
+            self._resolve_params(base, params),
             channels,
             stroke_range=self.contract.stroke_range,
             effort_range=self.contract.effort_range,
@@ -180,6 +190,16 @@ class TactileReflexWrapper(gymnasium.ActionWrapper, gymnasium.utils.RecordConstr
                     space=space,
                 )
             )
+
+    @staticmethod
+    def _resolve_params(base: Any, params: ReflexParams | str | Path | None) -> ReflexParams | str | Path:
+        if params is not None:
+            return params
+        default = getattr(base, "default_reflex_params", None)
+        found = default() if callable(default) else None
+        if found is None:
+            raise ValueError(ERR_NO_PARAMS.format(env=type(base).__name__))
+        return found
 
     @staticmethod
     def _resolve_control_hz(base: Any, control_hz: float | None) -> float:

@@ -93,6 +93,11 @@ class SyntheticGraspEnv(gymnasium.Env):
         self._frozen: tuple[np.ndarray, np.ndarray] | None = None
 
     # ------------------------------------------------------------------ contract
+    def default_reflex_params(self) -> str:
+        """The paper's soft-cup preset: these synthetic gel images are not a sensor model with noise of its own to
+        calibrate, and were drawn to the preset's scale (the wrapper uses this when given no params)."""
+        return "soft"
+
     def tactile_frames(self) -> Any:
         """Latest (left, right) frames, or a broken camera's output when ``frame_fault`` is set."""
         if self.frame_fault not in FRAME_FAULTS:

@@ -18,6 +18,8 @@ from __future__ import annotations
 import dataclasses
 import math
 import warnings
+from importlib import resources
+from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
@@ -53,6 +55,21 @@ ERR_NO_TACTILE = "this env was built with tactile=None: there are no tactile fra
 ERR_POLICY_SIZE = "policy_tactile_size must be (h, w) positive ints no larger than the tactile frames, got {size!r}"
 ERR_RENDER_MODE = "render_mode={mode!r} is not supported: use None, 'rgb_array' or 'human'"
 WARN_CLIPPED = "action outside the action space was clipped (reported once per env)"
+
+
+SHIPPED_CALIBRATIONS = {
+    ("soft", (480, 640)): "calibrated_soft.json",
+    ("hard", (480, 640)): "calibrated_hard.json",
+    ("soft", (120, 160)): "calibrated_soft_160x120.json",
+}
+"""The Phase 1 calibrations shipped in ``tactilereflex_gym/data`` ((cup, (h, w)) -> file), each made
+by ``tactilereflex calibrate`` in this simulator (docs/calibration.md)."""
+
+
+def shipped_calibration(cup: str, shape: tuple[int, int]) -> Path | None:
+    """The shipped calibration for ``cup`` at tactile ``shape`` (h, w), or None if none is shipped."""
+    name = SHIPPED_CALIBRATIONS.get((cup, tuple(shape)))
+    return None if name is None else Path(str(resources.files("tactilereflex_gym") / "data" / name))
 
 
 class TactileReflexSimEnv(gym.Env):
@@ -145,6 +162,14 @@ class TactileReflexSimEnv(gym.Env):
         )
 
     # ------------------------------------------------------------------ contract
+    def default_reflex_params(self) -> Path | None:
+        """The calibration the reflex wrapper uses when given none: the one shipped for this env's cup
+        and tactile resolution, or None (then the wrapper asks for one)."""
+        cup = self._init_kwargs["cup"]
+        if self.tactile_config is None or not isinstance(cup, str):
+            return None
+        return shipped_calibration(cup, (self.tactile_config.height, self.tactile_config.width))
+
     def tactile_frames(self) -> tuple[np.ndarray, np.ndarray]:
         """Latest full-resolution (left, right) uint8 frames, image y along gravity when upright."""
         if self.sensor is None or self._frames is None:

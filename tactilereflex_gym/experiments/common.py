@@ -20,12 +20,11 @@ from typing import Any
 
 import numpy as np
 
+from tactilereflex_gym.envs.sim_base import shipped_calibration
 from tactilereflex_gym.reflex.params import ReflexParams
 from tactilereflex_gym.sim.cup import CUP_TYPES
 
 logger = logging.getLogger(__name__)
-
-SHIPPED_PARAMS = "calibrated_{cup}.json"
 
 ERR_NO_CALIBRATION = (
     "no calibrated reflex parameters for the {cup!r} cup: {path} does not exist. Thresholds must come "
@@ -39,10 +38,10 @@ ERR_TRIAL_FAILED = "trial {label} failed: {exc!r} (rerun it alone with --workers
 
 
 def shipped_params_path(cup: str) -> Path:
-    """Path of the calibrated parameter file shipped in the package for ``cup``."""
+    """Path of the calibrated parameter file shipped in the package for ``cup`` (640x480 frames)."""
     if cup not in CUP_TYPES:
         raise ValueError(ERR_UNKNOWN_CUP.format(cup=cup, choices=CUP_TYPES))
-    return Path(str(resources.files("tactilereflex_gym") / "data" / SHIPPED_PARAMS.format(cup=cup)))
+    return shipped_calibration(cup, (480, 640))
 
 
 def display_path(path: str | Path) -> str:
