@@ -384,7 +384,7 @@ def test_rescore_without_a_run_exits_2(tmp_path, capsys):
 
 @pytest.mark.slow
 def test_tiny_real_fidelity_run(tmp_path):
-    res = fidelity.run_fidelity(trials=1, workers=1, out=tmp_path, cups=("soft",), calib_episodes=1,
+    res = fidelity.run_fidelity(trials=1, workers=2, out=tmp_path, cups=("soft",), calib_episodes=1,
                                 static_hold_s=12.0, progress=False)
     by = {r.ref.key: r for r in res.rows}
     params = ReflexParams.load(tmp_path / "calibration_soft" / "params.json")
