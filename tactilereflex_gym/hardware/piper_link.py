@@ -61,6 +61,14 @@ ERR_HOME_TIMEOUT = "the Piper did not reach home within {timeout:.1f} s (max joi
 _BUSTYPE_WARNING = ".*bustype.*"
 
 
+class NoFeedbackError(ConnectionError):
+    """:meth:`PiperLink.connect` saw no feedback on some of the liveness ids (``.missing``)."""
+
+    def __init__(self, message: str, missing: tuple[int, ...]) -> None:
+        super().__init__(message)
+        self.missing = tuple(missing)
+
+
 @dataclass
 class LinkHealth:
     """What the watchdog needs from the link at one instant (monotonic seconds)."""
@@ -121,6 +129,7 @@ class PiperLink:
         self._last_data: dict[int, bytes] = {}
         self._last_change = time.monotonic()
         self._malformed = 0
+        self._counts: dict[int, int] = {}
         self._implausible_t = -math.inf
         self._implausible_counts = 0
         self._latched: str | None = None
@@ -175,10 +184,11 @@ class PiperLink:
         missing = self._missing_ids()
         if missing:
             self.disconnect()
-            raise ConnectionError(
+            raise NoFeedbackError(
                 ERR_NO_FEEDBACK.format(
                     channel=self.channel, timeout=self.connect_timeout, missing=[hex(i) for i in missing]
-                )
+                ),
+                missing,
             )
         log.info("Piper on %s answers", self.channel)
 
@@ -352,6 +362,14 @@ class PiperLink:
             arm_error_code=self._arm_error_code(),
         )
 
+    def frame_counts(self) -> dict[int, int]:
+        """Well-formed feedback frames received so far, per CAN id (for rate measurements)."""
+        return dict(self._counts)
+
+    def last_frame(self, arb: int) -> bytes | None:
+        """The last well-formed feedback frame with id ``arb`` (None before the first)."""
+        return self._last_data.get(arb)
+
     # ------------------------------------------------------------------ internals
     def _require(self):
         if self._sdk is None:
@@ -396,6 +414,7 @@ class PiperLink:
                 self._last_change = now
             self._last_seen[arb] = now
             self._last_data[arb] = data
+            self._counts[arb] = self._counts.get(arb, 0) + 1
         if self._sdk_callback is not None:
             self._sdk_callback(msg)
 
