@@ -23,6 +23,7 @@ import numpy as np
 
 from tactilereflex_gym.apps.doctor_checks import (
     FAIL,
+    GRIPPER_SETTLE_S,
     HINT_CAMERA_OPEN,
     HINT_GRIPPER_CONFIG,
     HINT_GRIPPER_MOVE,
@@ -98,6 +99,7 @@ def run_doctor(
     camera_window_s: float = 2.0,
     camera_fps: float | None = None,
     connect_timeout: float = 1.0,
+    gripper_settle_s: float = GRIPPER_SETTLE_S,
     ip_output: Callable[[str], str] | None = None,
     say: Callable[[str], None] = print,
 ) -> DoctorReport:
@@ -114,7 +116,7 @@ def run_doctor(
         say(result.line())
 
     add(check_can_interface(channel, bustype, ip_output))
-    _arm_checks(report, add, channel, bustype, connect_timeout, can_window_s, move, confirm)
+    _arm_checks(add, channel, bustype, connect_timeout, can_window_s, move, confirm, gripper_settle_s)
     calib, loaded = check_params(params, resolution)
     tau = loaded.tau if loaded is not None else None
     settings = CameraSettings()
@@ -126,9 +128,8 @@ def run_doctor(
     return report
 
 
-def _arm_checks(report: DoctorReport, add: Callable[[CheckResult], None], channel: str, bustype: str,
-                connect_timeout: float, window_s: float, move: bool,
-                confirm: Callable[[str], bool] | None) -> None:
+def _arm_checks(add: Callable[[CheckResult], None], channel: str, bustype: str, connect_timeout: float,
+                window_s: float, move: bool, confirm: Callable[[str], bool] | None, settle_s: float) -> None:
     link = PiperLink(channel, bustype=bustype, connect_timeout=connect_timeout)
     try:
         link.connect()
@@ -170,7 +171,7 @@ def _arm_checks(report: DoctorReport, add: Callable[[CheckResult], None], channe
             add(CheckResult("gripper.move", SKIP, MSG_MOVE_DECLINED, HINT_GRIPPER_MOVE))
         else:
             try:
-                add(check_gripper_move(link))
+                add(check_gripper_move(link, settle_s))
             except RuntimeError as exc:  # enable() refused: e-stop, power
                 add(CheckResult("gripper.move", FAIL, "could not enable the arm", str(exc)))
     finally:
