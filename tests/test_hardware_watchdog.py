@@ -89,6 +89,21 @@ def _settled(env, node, timeout=1.0) -> bool:
     return wait_until(lambda: node.snapshot().last_gripper_cmd_raw[:2] == want, timeout)
 
 
+def _commands_quiet(node, quiet_s: float = 0.2, timeout: float = 2.0) -> bool:
+    """True once the node's joint and gripper command counts have not changed for ``quiet_s``."""
+    deadline = time.monotonic() + timeout
+    last, since = None, time.monotonic()
+    while time.monotonic() < deadline:
+        s = node.snapshot()
+        now = (s.n_joint_cmds, s.n_gripper_cmds)
+        if now != last:
+            last, since = now, time.monotonic()
+        elif time.monotonic() - since >= quiet_s:
+            return True
+        time.sleep(0.01)
+    return False
+
+
 def _overloaded(what: str) -> None:
     pytest.xfail(f"the production limit tripped before any fault was injected ({what}; load average "
                  f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} cores): timing not assessable on this machine now")
@@ -161,6 +176,9 @@ def test_no_joint_command_after_a_fault(no_leaks):
         node.inject(silent=True)
         assert wait_until(lambda: env.supervisor.fault is not None, 1.0)
         assert _settled(env, node)
+        # the safe hold often re-sends the grasp's own (stroke, effort), so matching values do not
+        # prove its frame was processed: wait until the node has seen no new command for 0.2 s
+        assert _commands_quiet(node)
         n_joint, n_grip = node.snapshot().n_joint_cmds, node.snapshot().n_gripper_cmds
         env.step(act)
         with pytest.warns(UserWarning, match="call reset"):
