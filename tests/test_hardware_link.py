@@ -85,6 +85,16 @@ def test_missing_socketcan_interface_names_ip_link(no_leaks):
     assert "trnocan9" in msg and "ip link set trnocan9 up type can bitrate 1000000" in msg and "wiring" in msg
 
 
+def _squeeze(node, link, effort: int = 2000) -> float:
+    """Connect, enable and close on the node's object at ``effort``; the squeezed opening (m)."""
+    link.connect()
+    link.enable()
+    link.send_gripper(0.0, effort)
+    squeezed = 0.04 - effort * node.gripper_compliance
+    assert wait_until(lambda: abs(link.feedback().stroke - squeezed) < 1e-4, 2.0)
+    return squeezed
+
+
 def test_commands_refused_when_latched(node_link):
     node, link = node_link
     link.connect()
@@ -109,11 +119,7 @@ def test_safe_hold_uses_the_last_good_gripper_frame_not_the_sdk_default(node_lin
     from tactilereflex_gym.hardware.piper_link import Feedback
 
     node, link = node_link
-    link.connect()
-    link.enable()
-    link.send_gripper(0.0, 2000)
-    squeezed = 0.04 - 2000 * node.gripper_compliance
-    assert wait_until(lambda: abs(link.feedback().stroke - squeezed) < 1e-4, 2.0)
+    squeezed = _squeeze(node, link)
     real = link.feedback()
     monkeypatch.setattr(link, "feedback", lambda: Feedback(q=real.q, stroke=0.0, effort=0.0, gripper_status=0,
                                                            ages=real.ages))
@@ -137,11 +143,7 @@ def test_safe_hold_without_any_gripper_knowledge_commands_nothing(node_link):
 
 def test_gripper_frames_outside_the_stroke_are_kept_from_sdk_and_hold(node_link):
     node, link = node_link
-    link.connect()
-    link.enable()
-    link.send_gripper(0.0, 2000)
-    squeezed = 0.04 - 2000 * node.gripper_compliance
-    assert wait_until(lambda: abs(link.feedback().stroke - squeezed) < 1e-4, 2.0)
+    squeezed = _squeeze(node, link)
     assert link.health().gripper_implausible_age == float("inf")
     node.inject(gripper_stroke=0.1)
     assert wait_until(lambda: link.health().gripper_implausible_age < 0.05, 1.0)

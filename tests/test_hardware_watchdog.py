@@ -109,6 +109,20 @@ def _overloaded(what: str) -> None:
                  f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} cores): timing not assessable on this machine now")
 
 
+FROZEN_UNDER_TEST = WatchdogConfig(camera_stale_s=1.0, camera_frozen_s=1.0, stale_s=1.0)
+"""Production frozen-feedback limit; the others relaxed so that only frozen values can trip."""
+
+
+def _reset_or_xfail(env) -> None:
+    """reset(), or xfail when the production limits trip before any fault (a loaded machine); then
+    let the watchdog poll as often as it can."""
+    try:
+        env.reset()
+    except RuntimeError as exc:
+        _overloaded(str(exc))
+    env.supervisor.max_poll_gap = 0.0
+
+
 def _grasp(env, node, effort=1500.0):
     """Reset, close on the object and wait until the gripper stalls; returns the hold action."""
     try:
@@ -188,13 +202,9 @@ def test_no_joint_command_after_a_fault(no_leaks):
 
 
 def test_frozen_can_values_detected(no_leaks):
-    with simulated_env(watchdog=WatchdogConfig(camera_stale_s=1.0, camera_frozen_s=1.0, stale_s=1.0)) as (
+    with simulated_env(watchdog=FROZEN_UNDER_TEST) as (
             env, node, scene):
-        try:
-            env.reset()
-        except RuntimeError as exc:
-            _overloaded(str(exc))
-        env.supervisor.max_poll_gap = 0.0
+        _reset_or_xfail(env)
         node.inject(frozen=True)
         t_inj = time.monotonic()
         target = env.home_qpos.copy()
@@ -219,13 +229,9 @@ def test_frozen_feedback_default_limit_meets_the_detection_target():
 
 
 def test_frozen_feedback_detected_while_only_the_gripper_moves(no_leaks):
-    with simulated_env(watchdog=WatchdogConfig(camera_stale_s=1.0, camera_frozen_s=1.0, stale_s=1.0)) as (
+    with simulated_env(watchdog=FROZEN_UNDER_TEST) as (
             env, node, scene):
-        try:
-            env.reset()
-        except RuntimeError as exc:
-            _overloaded(str(exc))
-        env.supervisor.max_poll_gap = 0.0
+        _reset_or_xfail(env)
         act = np.concatenate([env.home_qpos, [0.0, 1500.0]]).astype(np.float32)  # close, arm still
         node.inject(frozen=True)
         t_inj = time.monotonic()
@@ -243,7 +249,7 @@ def test_frozen_feedback_detected_while_only_the_gripper_moves(no_leaks):
 def test_frozen_feedback_of_a_still_arm_is_not_detectable(no_leaks):
     """Documented limitation: with nothing commanded to move, frozen values look like a healthy
     still arm (this test fails if the watchdog starts guessing)."""
-    with simulated_env(watchdog=WatchdogConfig(camera_stale_s=1.0, camera_frozen_s=1.0, stale_s=1.0)) as (
+    with simulated_env(watchdog=FROZEN_UNDER_TEST) as (
             env, node, scene):
         act = _grasp(env, node)
         node.inject(frozen=True)
