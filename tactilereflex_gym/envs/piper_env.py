@@ -162,7 +162,7 @@ class PiperEnv(gymnasium.Env, gymnasium.utils.EzPickle):
     def _check_firmware(self) -> str | None:
         """Refuse firmware whose joint zero is not the model's; warn when the version is unknown."""
         text = self.link.firmware_version()
-        version = P.parse_firmware(text) if text else None
+        version = P.parse_firmware(text)
         if version is None:
             log.warning(WARN_FIRMWARE_UNKNOWN.format(text=text))
             warnings.warn(WARN_FIRMWARE_UNKNOWN.format(text=text), stacklevel=3)

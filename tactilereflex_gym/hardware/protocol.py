@@ -147,7 +147,7 @@ def fault_names(status: int, table: dict[int, str]) -> list[str]:
     return [name for bit, name in table.items() if status & (1 << bit)]
 
 
-def parse_firmware(text: str) -> tuple[int, int, int] | None:
+def parse_firmware(text: str | None) -> tuple[int, int, int] | None:
     """``(major, minor, patch)`` of a Piper firmware string such as ``"S-V1.6-3"``; None if unreadable."""
     m = re.search(r"S-V(\d+)\.(\d+)-(\d+)", text or "")
     return None if m is None else (int(m[1]), int(m[2]), int(m[3]))
