@@ -30,6 +30,7 @@ from gymnasium import spaces
 from tactilereflex_gym.contract import EFFORT_MAX, STROKE_MAX_M, GripperTactileContract
 from tactilereflex_gym.sim import conventions as cv
 from tactilereflex_gym.sim.cup import CupSpec, cup_spec
+from tactilereflex_gym.sim.grasp_geometry import GraspGeometry
 from tactilereflex_gym.sim.ik import solve_ik
 from tactilereflex_gym.sim.piper_arm import JOINT_LIMITS, JOINT_NAMES
 from tactilereflex_gym.sim.tactile import TactileConfig, TactileSensorModel
@@ -206,10 +207,11 @@ class TactileReflexSimEnv(gym.Env):
     # ------------------------------------------------------------------ gym API
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
-        spec = self.world.nominal_spec
+        spec, geometry = self.world.nominal_spec, None
         if self.randomize:
             spec = spec.randomized(self.np_random)
-        self.world.reset(spec)
+            geometry = GraspGeometry.draw(spec, self.np_random)
+        self.world.reset(spec, geometry=geometry)
         self._prev_totals = (0.0, 0.0)
         self._terminal_flags = {"deformed": False, "dropped": False}
         self._on_reset()

@@ -13,7 +13,12 @@ SENSOR_SIDES = ("left", "right")
 
 OBJECT_GEOM_GROUP = 3
 """Geom group of every geom of the grasped object (cup wall patches included): the tactile
-ray casts see only this group."""
+ray casts see only this group, unless the model has geoms in ``OBJECT_IMAGE_GROUP``."""
+OBJECT_IMAGE_GROUP = 5
+"""Non-colliding geoms that stand for the object's true surface where its collision geom is a
+simplified stand-in (the cup wall: the physics keeps a vertical line contact, the image sees the
+tapered wall). When a model has any, the tactile rays see this group instead of
+``OBJECT_GEOM_GROUP``; the loads still come from contacts with ``OBJECT_GEOM_GROUP`` geoms."""
 CUP_BODY = "cup"
 GEL_HALF_SIZE = (0.012, 0.009)
 """Half extents (x, y) of the gel sensing area in metres, 4:3 like the 640x480 image."""

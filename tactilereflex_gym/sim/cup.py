@@ -54,6 +54,13 @@ class CupSpec:
     grasp_height: float = 0.045
     """Height of the pad centres above the cup's inner bottom at the nominal grasp (m): just under
     the rim, where one holds a disposable cup."""
+    wall_draft_deg: float = 6.0
+    """Half-angle of the cup's cone (deg): the wall leans outward towards the rim. A disposable
+    cup is moulded to stack: 70-75 mm across the rim, 50-55 mm across the base, 80-90 mm tall,
+    about 6-7 deg. (The liquid model keeps a cylinder of the mean radius.)"""
+    wall_waviness_deg: float = 1.5
+    """Standard deviation (deg) of the local wall slope under a pad about the draft: flutes and
+    the out-of-roundness a thin cup takes from stacking, different wherever the pad lands."""
 
     def __post_init__(self) -> None:
         checks = [
@@ -67,6 +74,8 @@ class CupSpec:
             ("plastic_stiffness", self.plastic_stiffness > 0, "must be > 0 N/m"),
             ("deform_threshold_mm", self.deform_threshold_mm > 0, "must be > 0 mm"),
             ("grasp_height", 0.005 < self.grasp_height < self.height, "must lie between bottom and lip"),
+            ("wall_draft_deg", 0.0 <= self.wall_draft_deg <= 10.0, "must be 0-10 deg"),
+            ("wall_waviness_deg", 0.0 <= self.wall_waviness_deg <= 5.0, "must be 0-5 deg"),
         ]
         for name, ok, reason in checks:
             value = getattr(self, name)
@@ -113,6 +122,9 @@ HARD_CUP = CupSpec(
     wall_stiffness=60000.0,
     yield_force=0.0,
     grasp_height=0.048,
+    # an injection-moulded measuring cup: a shallow draft for demoulding, a true wall
+    wall_draft_deg=3.0,
+    wall_waviness_deg=0.5,
 )
 
 

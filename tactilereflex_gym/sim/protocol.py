@@ -24,6 +24,13 @@ CALIB_PRESS_S = (3.5, 5.0)
 """Duration range of a Phase 1 press (s): a person pressing on the cup and letting go holds for
 seconds (the paper's press-release), long enough for the controller's slow CoP reference
 (alpha_bg = 0.02 per frame at 12 Hz, time constant ~4 s) to follow the pressed load."""
+CALIB_PUSH_N = (0.5, 2.5)
+"""Force range of a Phase 1 push (N, the fingertip's cap): from a light touch to a firm shove at
+the rim. The paper's pushes are there to make the cup slip in the grip ("manual pushes add 45 slip
+events", S_y 0.201-1.45), so they span the grip's slip limit: the soft hold at 2.5 N per pad
+resists about 2 mu F - W = 3.5 N of pure translation and far less as a twist from the rim, so
+pushes up to 2.5 N range from no slip to gross slip. (Until Dec 2026: 0.3-0.9 N, which stayed
+inside the friction cone: 1 slip event in 36 pushes.)"""
 PERTURB_PRESS_S = (3.0, 4.0)
 """Duration range of the Phase 2 press (s), same reasoning as CALIB_PRESS_S."""
 PERTURB_PUSH_GAP_S = 1.5
@@ -167,7 +174,7 @@ def calibration_protocol(
     events = []
     for _ in range(n_push):
         ang = rng.uniform(0, 2 * math.pi)
-        mag = rng.uniform(0.3, 0.9)
+        mag = rng.uniform(*CALIB_PUSH_N)
         dur = rng.uniform(0.5, 1.0)
         events.append(ForceEvent(t, t + dur, (mag * math.cos(ang), 0.0, mag * math.sin(ang)),
                                  (0.0, 0.0, cup_height), "push", hand=True))

@@ -111,6 +111,12 @@ def cup_xml(spec: CupSpec, pos: np.ndarray, volume_ml: float) -> str:
         f'condim="6" friction="{friction}" solref="{_f(CONTACT_SOLREF)}" solimp="{_f(CONTACT_SOLIMP)}" '
         'rgba="0.85 0.85 0.95 0.6"'
     )
+    # the wall as the tactile rays see it: the same capsule, turned to the trial's wall slope by
+    # SimWorld.apply_geometry (the collision patch stays vertical: see docs/simulator.md, "Grasp geometry")
+    image_attr = (
+        f'type="capsule" size="{c} {PATCH_HALF_LEN}" group="{cv.OBJECT_IMAGE_GROUP}" contype="0" conaffinity="0" '
+        'mass="0" rgba="0.85 0.85 0.95 0.3"'
+    )
     walls = []
     n_wall_masses = 0
     for side, sgn in (("left", 1), ("right", -1)):
@@ -127,13 +133,13 @@ def cup_xml(spec: CupSpec, pos: np.ndarray, volume_ml: float) -> str:
                 f'<joint name="wall_{side}_elastic" type="slide" axis="0 {-sgn} 0" '
                 f'stiffness="{spec.wall_stiffness}" damping="12" armature="0.05" range="-0.001 0.02"/>'
                 f'<geom name="wall_{side}_patch" pos="0 {-sgn * c} {PATCH_CENTRE}" mass="{patch_mass}" {patch_attr}/>'
+                f'<geom name="wall_{side}_image" pos="0 {-sgn * c} {PATCH_CENTRE}" {image_attr}/>'
                 "</body></body>"
             )
         else:
-            walls.append(
-                f'<geom name="wall_{side}_patch" pos="0 {sgn * (Ro - c)} {spec.grasp_height + PATCH_CENTRE}" '
-                f'mass="0" {patch_attr}/>'
-            )
+            at = f'pos="0 {sgn * (Ro - c)} {spec.grasp_height + PATCH_CENTRE}"'
+            walls.append(f'<geom name="wall_{side}_patch" {at} mass="0" {patch_attr}/>'
+                         f'<geom name="wall_{side}_image" {at} {image_attr}/>')
     shell_mass = max(spec.mass - n_wall_masses * (patch_mass + 0.0002), 1e-4)
     Ixx = shell_mass * (R**2 / 2 + H**2 / 12)
     Izz = shell_mass * R**2

@@ -10,7 +10,8 @@
    + the object's surface texture where the gel is pressed, all warped by the gel's elastic shear
    (tangential load and twist); the texture is sampled at object-surface coordinates, so slip moves
    image content even at constant load;
-4. vignetting, per-frame gain flicker and jitter, Gaussian pixel noise; uint8.
+4. vignetting, the camera's exposure (per sensor and episode), per-frame gain flicker and jitter,
+   Gaussian pixel noise; uint8.
 
 The images are a pure function of the MuJoCo states rendered since :meth:`reset` and of the seed
 given to it: the only memory is the gel's shear state (play hysteresis and viscoelastic lag,
@@ -133,6 +134,9 @@ class TactileSensorModel:
             # vignetting is camera-fixed; warping the vignetted gel (smooth gain) is a negligible error
             self.gels_v.append((gel * self.vignette).astype(np.float32))
             self.noise.append(NoiseBank(rng, h, w, p.noise_std_grey))
+        # drawn after the patterns, so a change of the spread leaves the gels' patterns as they were
+        r = p.exposure_spread
+        self.exposure = tuple(float(x) for x in rng.uniform(1 - r, 1 + r, 2)) if r > 0 else (1.0, 1.0)
 
     # ------------------------------------------------------------------ rendering
     def render(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
@@ -257,7 +261,7 @@ class TactileSensorModel:
         ft, tz = self._play(c, side, contact)
         depth = self._tilt(depth, ft, c.fn) if contact else depth
         z = rng.standard_normal(3)   # one draw per frame: gain flicker and the (x, y) jitter
-        gain = 1.0 + p.gain_flicker_std * float(z[0])
+        gain = self.exposure[side] * (1.0 + p.gain_flicker_std * float(z[0]))
         jx, jy = float(z[1]) * p.jitter_std_m * self.px_per_m, float(z[2]) * p.jitter_std_m * self.px_per_m
         noise = self.noise[side].draw(rng)
         if not contact:

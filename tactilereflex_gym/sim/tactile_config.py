@@ -126,6 +126,11 @@ class TactileConfig:
     """Per-pixel temporal Gaussian noise, grey levels."""
     gain_flicker_std: float = 0.003
     """Per-frame relative gain flicker (exposure/LED ripple)."""
+    exposure_spread: float = 0.1
+    """Half-range of each camera's exposure, drawn per sensor and episode as U(1 - r, 1 + r): a
+    UVC camera's auto exposure settles on a different exposure x gain step each time it starts,
+    and the LED's output drifts by a few percent as it warms up, so the two sensors' brightness
+    scale (and with it every contact intensity dI) differs between them and between sessions."""
     jitter_std_m: float = 1.5e-6
     """Per-frame micro-vibration of the held object against the gel (arm/finger vibration), m.
     The main source of the S_y noise floor of a static hold (0.04 px at 640x480)."""
@@ -163,13 +168,16 @@ class TactileConfig:
         for name in ("shear_compliance_m_per_n", "twist_compliance_rad_per_nm", "speckle_contrast_grey",
                      "shear_hysteresis_n", "twist_hysteresis_nm", "shear_relaxation_s", "pressure_tilt_m",
                      "depth_gain_grey_per_mm", "depth_saturation_grey", "shading_gain_grey", "texture_contrast_grey",
-                     "noise_std_grey", "gain_flicker_std", "jitter_std_m", "marker_spacing_m"):
+                     "noise_std_grey", "gain_flicker_std", "jitter_std_m", "marker_spacing_m",
+                     "exposure_spread"):
             if getattr(self, name) < 0:
                 bad(f"{name}={getattr(self, name)} must be >= 0")
         if not 0 < self.background_grey < 255:
             bad(f"background_grey={self.background_grey} must be within (0, 255)")
         if not 0 <= self.vignette < 1:
             bad(f"vignette={self.vignette} must be in [0, 1)")
+        if not self.exposure_spread < 0.5:
+            bad(f"exposure_spread={self.exposure_spread} must be below 0.5")
         if not 0 <= self.randomize < 1:
             bad(f"randomize={self.randomize} must be in [0, 1)")
 

@@ -17,6 +17,7 @@ from tactilereflex_gym.sim.conventions import (
     GEL_FLAT_HALF_LEN,
     GEL_HALF_SIZE,
     OBJECT_GEOM_GROUP,
+    OBJECT_IMAGE_GROUP,
     PAD_GEOMS,
     TACTILE_SITES,
 )
@@ -66,7 +67,8 @@ class PadContactProbe:
         if not self.object_geom.any():
             raise ValueError(ERR_NO_OBJECT.format(group=OBJECT_GEOM_GROUP))
         self.geomgroup = np.zeros(6, np.uint8)
-        self.geomgroup[OBJECT_GEOM_GROUP] = 1
+        imaged = np.asarray(model.geom_group) == OBJECT_IMAGE_GROUP
+        self.geomgroup[OBJECT_IMAGE_GROUP if imaged.any() else OBJECT_GEOM_GROUP] = 1
         hx, hy = GEL_HALF_SIZE
         xs = ((np.arange(self.nx) + 0.5) / self.nx * 2 - 1) * hx
         ys = ((np.arange(self.ny) + 0.5) / self.ny * 2 - 1) * hy

@@ -21,6 +21,7 @@ from tactilereflex_gym.contract import EFFORT_MAX, STROKE_MAX_M
 from tactilereflex_gym.sim import conventions as cv
 from tactilereflex_gym.sim import scene
 from tactilereflex_gym.sim.cup import CupSpec, cup_spec
+from tactilereflex_gym.sim.grasp_geometry import GraspGeometry
 from tactilereflex_gym.sim.liquid import LiquidModel
 from tactilereflex_gym.sim.piper_arm import JOINT_NAMES
 from tactilereflex_gym.sim.protocol import Protocol
@@ -115,8 +116,45 @@ class SimWorld:
             "yield": m.jnt_springyield.copy(),
             "mass": m.body_mass.copy(),
         }
-        self._support_home = m.body_pos[m.body(cv.SUPPORT_BODY).id].copy()
+        self._support_nominal = m.body_pos[m.body(cv.SUPPORT_BODY).id].copy()
+        self._support_home = self._support_nominal.copy()
+        self._cup_qadr = int(m.jnt_qposadr[m.joint("cup_free").id])
+        self._image_geoms = [m.geom(f"wall_{s}_image").id for s in cv.SENSOR_SIDES]
+        self._image_pose = [(m.geom_pos[g].copy(), self._patch_pivot(g, side)) for g, side in
+                            zip(self._image_geoms, (1.0, -1.0), strict=True)]
+        self.geometry = GraspGeometry.nominal(self.spec)
         self.reset()
+
+    def _patch_pivot(self, geom: int, sgn: float) -> np.ndarray:
+        """The point (in the patch geom's body frame) on the wall's outer line at the grasp height,
+        about which the wall's slope turns: the wall body's origin on a compliant cup, the outer
+        wall at the grasp height on a rigid one (whose patches sit in the cup body)."""
+        m = self.model
+        if m.geom_bodyid[geom] != self._cup_body:
+            return np.zeros(3)
+        return np.array([0.0, sgn * (self.spec.radius + scene.WALL_THICK), self.spec.grasp_height])
+
+    def apply_geometry(self, geometry: GraspGeometry) -> None:
+        """Turn the imaged wall under each pad to its slope (about its line at the grasp height).
+
+        Only the image turns: the collision patch keeps the vertical line contact that stands for
+        the gel's conformed footprint (MuJoCo cannot deform the gel; against a rigid tilted capsule
+        the flat crest touches at one edge point and the cup pivots out of the grip, which a soft
+        gel that conforms over the 0.2-0.5 mm of taper across its crest does not do). The cup's
+        placement is applied by ``reset`` (it moves the cup and its support, physics included)."""
+        m = self.model
+        # the compiler marks an unrotated geom as sharing its body's rotation, and kinematics then
+        # ignores geom_quat: mark the imaged walls as having their own frame
+        m.geom_sameframe[self._image_geoms] = int(mujoco.mjtSameFrame.mjSAMEFRAME_NONE)
+        for (pos0, pivot), g, tilt, sgn in zip(self._image_pose, self._image_geoms, geometry.wall_tilt_rad,
+                                               (1.0, -1.0), strict=True):
+            # a rotation about the approach (x) axis that leans the patch's top away from the cup axis
+            ang = -sgn * tilt
+            c, s = math.cos(ang), math.sin(ang)
+            rot = np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+            m.geom_pos[g] = pivot + rot @ (pos0 - pivot)
+            m.geom_quat[g] = (math.cos(ang / 2), math.sin(ang / 2), 0.0, 0.0)
+        self.geometry = geometry
 
     # ------------------------------------------------------------------ episode
     def _cup_subtree(self) -> set[int]:
@@ -147,14 +185,20 @@ class SimWorld:
                 m.body_mass[b] = nom["mass"][b] * scale
         self.spec = spec
 
-    def reset(self, spec: CupSpec | None = None, volume_ml: float | None = None, stroke: float = STROKE_MAX_M) -> None:
-        """New episode: home pose, open gripper, cup on its support, water refilled."""
+    def reset(self, spec: CupSpec | None = None, volume_ml: float | None = None, stroke: float = STROKE_MAX_M,
+              geometry: GraspGeometry | None = None) -> None:
+        """New episode: home pose, open gripper, cup on its support (placed and shaped as
+        ``geometry`` says; the cup's nominal geometry by default), water refilled."""
         self.apply_spec(spec or self.nominal_spec)
+        self.apply_geometry(geometry or GraspGeometry.nominal(self.spec))
         if volume_ml is not None:
             self.liquid = LiquidModel(self.spec.radius, self.spec.height, volume_ml)
         self.liquid.reset()
         m, d = self.model, self.data
         scene.reset_to_home(m, d, stroke=stroke)
+        offset = np.asarray(self.geometry.offset_m)
+        d.qpos[self._cup_qadr:self._cup_qadr + 3] += offset
+        self._support_home = self._support_nominal + offset
         d.mocap_pos[self._support_mocap] = self._support_home
         self.time = 0.0
         self.support_removed_at: float | None = None
@@ -458,6 +502,7 @@ class SimWorld:
         return {
             "physics": buf,
             "spec": dataclasses.asdict(self.spec),
+            "geometry": dataclasses.asdict(self.geometry),
             "liquid": (self.liquid.initial_ml, self.liquid.volume, self.liquid.tally.poured_ml,
                        self.liquid.tally.spilled_ml),
             "time": self.time,
@@ -472,6 +517,8 @@ class SimWorld:
     def set_state(self, st: dict) -> None:
         m, d = self.model, self.data
         self.apply_spec(CupSpec(**st["spec"]))
+        self.apply_geometry(GraspGeometry(**st["geometry"]))
+        self._support_home = self._support_nominal + np.asarray(self.geometry.offset_m)
         init_ml, vol, poured, spilled = st["liquid"]
         self.liquid = LiquidModel(self.spec.radius, self.spec.height, init_ml)
         self.liquid.volume, self.liquid.tally.poured_ml, self.liquid.tally.spilled_ml = vol, poured, spilled
