@@ -23,6 +23,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--workers", type=int, default=default_workers(), help="parallel trial processes")
     p.add_argument("--seed", type=int, default=0, help="base seed (trial i gets the same seed in every config)")
     p.add_argument("--no-video", action="store_true", help="skip the per-config video")
+    p.add_argument("--rerun", default=None, metavar="PATH.rrd",
+                   help="also write a Rerun recording of each config's trial 0 beside PATH "
+                        "(PATH_config<C>.rrd; needs the [viz] extra)")
     p.add_argument("--no-progress", action="store_true")
     p.set_defaults(func=run)
     return p
@@ -42,8 +45,9 @@ def run(args: argparse.Namespace) -> int:
             configs=args.configs,
             video=not args.no_video,
             progress=not args.no_progress,
+            rerun=args.rerun,
         )
-    except (FileNotFoundError, ValueError) as exc:
+    except (FileNotFoundError, ValueError, ImportError) as exc:
         print(f"tactilereflex ablation: error: {exc}", file=sys.stderr)
         return 2
     print(res.files["table"].read_text())

@@ -19,6 +19,9 @@ def add_common_pour_args(p: argparse.ArgumentParser, trials: int, out: str) -> N
     p.add_argument("--seed", type=int, default=0, help="base seed (trial i gets the same seed in both conditions)")
     p.add_argument("--speed", type=float, default=1.0, help="trajectory replay speed (1 = as recorded)")
     p.add_argument("--no-video", action="store_true", help="skip the videos")
+    p.add_argument("--rerun", default=None, metavar="PATH.rrd",
+                   help="also write a Rerun recording of each video's episode beside PATH "
+                        "(PATH_<volume>ml_<condition>.rrd; needs the [viz] extra)")
     p.add_argument("--no-progress", action="store_true")
 
 
@@ -48,8 +51,9 @@ def run(args: argparse.Namespace) -> int:
             video=not args.no_video,
             progress=not args.no_progress,
             speed=args.speed,
+            rerun=args.rerun,
         )
-    except (FileNotFoundError, ValueError) as exc:
+    except (FileNotFoundError, ValueError, ImportError) as exc:
         print(f"tactilereflex pour: error: {exc}", file=sys.stderr)
         return 2
     print(res.files["table"].read_text())

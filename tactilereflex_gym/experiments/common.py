@@ -90,6 +90,8 @@ class TrialSpec:
     volume_ml: float | None = None
     video_path: str | None = None
     options: dict[str, Any] = field(default_factory=dict)
+    rerun_path: str | None = None
+    """Where to write the trial's Rerun recording (.rrd); None: no recording."""
 
     @property
     def label(self) -> str:

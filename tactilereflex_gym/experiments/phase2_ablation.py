@@ -24,10 +24,12 @@ from tactilereflex_gym.experiments.trial import (
     holding_mask,
     make_env,
     nanmax,
+    rerun_paths,
     run_recorded_trial,
     sim_env_kwargs,
     wrap_env,
 )
+from tactilereflex_gym.experiments.video import announce_format
 from tactilereflex_gym.reflex.params import ReflexParams
 
 logger = logging.getLogger(__name__)
@@ -96,7 +98,7 @@ def run_ablation_trial(spec: TrialSpec) -> TrialResult:
     env_kwargs = dict(spec.options.get("env_kwargs", {}))
     if env_id == ENV_ID:  # our MuJoCo env: tactile images at the calibrated resolution
         env_kwargs = sim_env_kwargs(params, env_kwargs)
-    if spec.video_path:
+    if spec.video_path or spec.rerun_path:
         env_kwargs.setdefault("render_mode", "rgb_array")
     env = wrap_env(make_env(env_id, cup=spec.cup, **env_kwargs), spec.condition, params)
     return run_recorded_trial(
@@ -124,18 +126,23 @@ def run_ablation(
     env_id: str = ENV_ID,
     env_kwargs: Mapping[str, Any] | None = None,
     max_steps: int = DEFAULT_MAX_STEPS,
+    rerun: str | Path | None = None,
 ) -> AblationResult:
     """Run the ablation and write ``trials.csv``, ``table.md``, ``ablation_timeseries.png``,
-    ``series.npz`` and one video per config (trial 0) into ``out``."""
+    ``series.npz`` and one video per config (trial 0) into ``out``; with ``rerun`` (a path
+    ``X.rrd``) also one Rerun recording per config, ``X_config<C>.rrd``."""
     bad = [c for c in configs if c not in CONFIGS]
     if bad:
         raise ValueError(ERR_CONFIG.format(bad=bad, choices=CONFIGS))
     if not isinstance(trials, int) or trials < 1:
         raise ValueError(common.ERR_TRIALS.format(trials=trials))
     params, ppath = common.resolve_calibrated_params(cup, params_path)
+    rrd = rerun_paths(rerun, [f"config{cfg}" for cfg in configs])
     outp = common.ensure_out_dir(out)
     seeds = common.trial_seeds(seed, trials)
     opts = {"env_id": env_id, "env_kwargs": dict(env_kwargs or {}), "max_steps": max_steps}
+    if video:
+        announce_format()
     specs = [
         TrialSpec(
             experiment="ablation",
@@ -146,6 +153,7 @@ def run_ablation(
             params_path=str(ppath),
             video_path=str(outp / f"video_config{cfg}") if (video and i == 0) else None,
             options=opts,
+            rerun_path=rrd.get(f"config{cfg}") if i == 0 else None,
         )
         for cfg in configs
         for i, s in enumerate(seeds)
@@ -176,6 +184,8 @@ def run_ablation(
     for r in results:
         if r.metrics.get("video"):
             files[f"video_{r.spec.condition}"] = Path(r.metrics["video"])
+        if r.metrics.get("rerun"):
+            files[f"rerun_{r.spec.condition}"] = Path(r.metrics["rerun"])
     (outp / "run.json").write_text(
         json.dumps({"cup": cup, "trials": trials, "seed": seed, "workers": workers, "params": str(ppath),
                     "wall_s": wall, "configs": list(configs)}, indent=2)

@@ -34,10 +34,12 @@ from tactilereflex_gym.experiments.trial import (
     make_env,
     nanmax,
     nanmin,
+    rerun_paths,
     run_recorded_trial,
     sim_env_kwargs,
     wrap_env,
 )
+from tactilereflex_gym.experiments.video import announce_format
 from tactilereflex_gym.reflex.params import ReflexParams
 
 logger = logging.getLogger(__name__)
@@ -167,7 +169,7 @@ def run_pour_trial(spec: TrialSpec) -> TrialResult:
     env_kwargs = dict(spec.options.get("env_kwargs", {}))
     if env_id == ENV_ID:  # our MuJoCo env: tactile images at the calibrated resolution
         env_kwargs = sim_env_kwargs(params, env_kwargs)
-    if spec.video_path:
+    if spec.video_path or spec.rerun_path:
         env_kwargs.setdefault("render_mode", "rgb_array")
     if spec.options.get("speed", 1.0) != 1.0:
         env_kwargs.setdefault("speed", float(spec.options["speed"]))
@@ -206,9 +208,11 @@ def run_pour(
     env_kwargs: Mapping[str, Any] | None = None,
     hold_s: float = HOLD_S,
     speed: float = 1.0,
+    rerun: str | Path | None = None,
 ) -> PourResult:
     """Run the pour experiment and write ``trials.csv``, ``table.md``, ``pour_timeseries.png``,
-    ``series.npz`` and one video per (volume, condition) (trial 0) into ``out``."""
+    ``series.npz`` and one video per (volume, condition) (trial 0) into ``out``; with ``rerun``
+    (a path ``X.rrd``) also one Rerun recording per (volume, condition), ``X_<volume>ml_<condition>.rrd``."""
     bad = [c for c in conditions if c not in CONDITIONS]
     if bad:
         raise ValueError(ERR_CONDITION.format(bad=bad, choices=CONDITIONS))
@@ -221,9 +225,12 @@ def run_pour(
     if not isinstance(trials, int) or trials < 1:
         raise ValueError(common.ERR_TRIALS.format(trials=trials))
     params, ppath = common.resolve_calibrated_params(cup, params_path)
+    rrd = rerun_paths(rerun, [f"{vol:g}ml_{cond}" for vol in vols for cond in conditions])
     outp = common.ensure_out_dir(out)
     seeds = common.trial_seeds(seed, trials)
     opts = {"env_id": env_id, "env_kwargs": dict(env_kwargs or {}), "hold_s": hold_s, "speed": speed}
+    if video:
+        announce_format()
     specs = [
         TrialSpec(
             experiment="pour",
@@ -235,6 +242,7 @@ def run_pour(
             volume_ml=vol,
             video_path=str(outp / f"video_{vol:g}ml_{cond}") if (video and i == 0) else None,
             options=opts,
+            rerun_path=rrd.get(f"{vol:g}ml_{cond}") if i == 0 else None,
         )
         for vol in vols
         for cond in conditions
@@ -263,6 +271,8 @@ def run_pour(
     for r in results:
         if r.metrics.get("video"):
             files[f"video_{r.spec.volume_ml:g}ml_{r.spec.condition}"] = Path(r.metrics["video"])
+        if r.metrics.get("rerun"):
+            files[f"rerun_{r.spec.volume_ml:g}ml_{r.spec.condition}"] = Path(r.metrics["rerun"])
     (outp / "run.json").write_text(
         json.dumps({"cup": cup, "volumes": vols, "trials": trials, "seed": seed, "workers": workers,
                     "params": str(ppath), "wall_s": wall, "conditions": list(conditions), "hold_s": hold_s,

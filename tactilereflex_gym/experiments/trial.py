@@ -9,6 +9,7 @@ import importlib
 import logging
 import math
 from collections.abc import Callable, Mapping
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -17,6 +18,8 @@ from tactilereflex_gym.contract import control_hz_of
 from tactilereflex_gym.experiments.episode import STATE_CODES, EpisodeRecorder
 from tactilereflex_gym.experiments.video import VideoRecorder
 from tactilereflex_gym.reflex.params import ReflexParams
+from tactilereflex_gym.wrappers.rerun_recorder import RerunRecorder, contact_masks
+from tactilereflex_gym.wrappers.scene_view import SceneView
 
 logger = logging.getLogger(__name__)
 
@@ -93,50 +96,52 @@ def _set_single_thread() -> None:
     cv2.setNumThreads(1)
 
 
-class SceneCamera:
-    """Scene-camera frames for the videos.
+VIDEO_STRIDE = 2
+"""Every 2nd control step goes into the video (6 fps at 12 Hz) and the Rerun recording's scene
+camera: the software-GL scene render would otherwise cost about as much as the simulation itself."""
+RERUN_SCENE_SIZE = (640, 360)
+"""(width, height) of the scene camera in a Rerun recording made without a video."""
 
-    Renders the env's MuJoCo world directly (``env.unwrapped.world``, camera ``"scene"``) at a
-    small size, so the env need not be built with ``render_mode``; falls back to ``env.render()``.
-    Returns None (and the video shows the tactile images only) when neither works, e.g. no GL.
-    """
 
-    def __init__(self, env, height: int = 240, width: int = 320, camera: str = "scene") -> None:
-        self.env = env
-        self.camera = camera
-        self._renderer = None
-        self._failed = False
-        world = getattr(env.unwrapped, "world", None)
-        if world is not None and hasattr(world, "model"):
-            try:
-                import mujoco
+def _caption(caption, row: Mapping[str, float], info: Mapping[str, Any]) -> str:
+    text = caption(row) if caption else ""
+    reflex = info.get("reflex") if isinstance(info.get("reflex"), Mapping) else {}
+    state = str(reflex.get("state", "")).split(".")[-1]
+    fired = ",".join(reflex.get("fired") or ())
+    return f"{text}   [{state}{' ' + fired if fired else ''}]" if state else text
 
-                self._renderer = mujoco.Renderer(world.model, height, width)
-            except Exception as exc:  # noqa: BLE001 - no GL context: tactile-only video
-                logger.info("scene renderer unavailable: %r", exc)
-                self._renderer = None
 
-    def frame(self) -> np.ndarray | None:
-        if self._renderer is not None:
-            world = self.env.unwrapped.world
-            try:
-                self._renderer.update_scene(world.data, camera=self.camera)
-            except Exception:  # noqa: BLE001 - unknown camera name: the free camera instead
-                self._renderer.update_scene(world.data)
-            return self._renderer.render()
-        if self._failed or getattr(self.env, "render_mode", None) != "rgb_array":
-            return None
-        try:
-            return self.env.render()
-        except Exception as exc:  # noqa: BLE001 - a broken render must not kill the trial
-            logger.info("env.render() failed: %r", exc)
-            self._failed = True
-            return None
+def _tactile_labels(row: Mapping[str, float]) -> tuple[str, str]:
+    out = []
+    for side, s in (("left", "l"), ("right", "r")):
+        contact = "contact" if row.get(f"contact_{s}", 0.0) > 0.5 else "no contact"
+        out.append(f"{side}  F_n {row.get(f'fn_raw_{s}', math.nan):.1f}  S_y {row.get(f'sy_raw_{s}', math.nan):.2f}  "
+                   f"{contact}")
+    return out[0], out[1]
 
-    def close(self) -> None:
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
+
+def rerun_paths(path: str | Path | None, tags: list[str]) -> dict[str, str]:
+    """One .rrd file per recorded episode, beside ``path``: ``runs/pour.rrd`` and tag ``45ml_reflex``
+    give ``runs/pour_45ml_reflex.rrd`` (an .rrd file holds one recording; the Rerun viewer opens
+    several at once). Checks that rerun-sdk is installed first."""
+    if path is None:
+        return {}
+    from tactilereflex_gym.wrappers.rerun_recorder import require_rerun
+
+    require_rerun()
+    path = Path(path)
+    stem = path.with_suffix("")
+    return {tag: str(stem.parent / f"{stem.name}_{tag}.rrd") for tag in tags}
+
+
+def episode_horizon_s(env, max_steps: int) -> float:
+    """The episode's length in seconds as far as it is known before it runs (the strip plot's axis)."""
+    hz = control_hz_of(env)
+    horizon = max_steps / hz
+    episode_s = getattr(env.unwrapped, "episode_s", None)
+    if isinstance(episode_s, (int, float)) and math.isfinite(episode_s) and episode_s > 0:
+        horizon = min(horizon, float(episode_s))
+    return horizon
 
 
 def run_episode(
@@ -147,31 +152,42 @@ def run_episode(
     video: VideoRecorder | None = None,
     caption: Callable[[Mapping[str, float]], str] | None = None,
     run_through_deformation: bool = True,
+    rerun: RerunRecorder | None = None,
 ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
     """Step ``policy`` from ``env.reset(seed=seed)`` until truncation or ``max_steps``.
 
     A termination caused only by irreversible deformation does not stop the trial when
     ``run_through_deformation`` (the paper's protocol runs to its end and records deformation as
-    an outcome; the physics stays valid); a drop or unstable physics ends it. Returns the recorded
-    series and the last ``info``.
+    an outcome; the physics stays valid); a drop or unstable physics ends it. ``video`` and
+    ``rerun`` (a :class:`RerunRecorder`) record the episode as it runs. Returns the recorded series
+    and the last ``info``.
     """
     if not isinstance(max_steps, int) or max_steps < 1:
         raise ValueError(ERR_MAX_STEPS.format(max_steps=max_steps))
     _set_single_thread()
     obs, info = env.reset(seed=int(seed))
     rec = EpisodeRecorder()
-    camera = SceneCamera(env) if video is not None else None
+    camera = None
+    if video is not None or (rerun is not None and rerun.scene is None):
+        camera = SceneView(env, *(video.scene_size if video is not None else RERUN_SCENE_SIZE))
     try:
         for _ in range(max_steps):
             action = policy(obs, info)
             obs, _reward, terminated, truncated, info = env.step(action)
             row = rec.record(info, action)
+            scene = None
+            due = video is not None and video.due()
+            if due or (rerun is not None and rerun.n_steps % VIDEO_STRIDE == 0):
+                scene = camera.frame() if camera is not None else None
             if video is not None:
-                if video.due():
+                if due:
                     left, right = env.unwrapped.tactile_frames()
-                    video.add(camera.frame(), left, right, caption(row) if caption else "")
+                    video.add(scene, left, right, _caption(caption, row, info), row=row,
+                              masks=contact_masks(env), labels=_tactile_labels(row))
                 else:
-                    video.skip()
+                    video.skip(row)
+            if rerun is not None:
+                rerun.record(info, env=env, scene=scene)
             if truncated:
                 break
             if terminated:
@@ -184,11 +200,6 @@ def run_episode(
     return rec.arrays(), dict(info)
 
 
-VIDEO_STRIDE = 2
-"""Every 2nd control step goes into the video (6 fps at 12 Hz): the software-GL scene render and
-the GIF encoding would otherwise cost about as much as the simulation itself."""
-
-
 def run_recorded_trial(
     spec,
     env,
@@ -198,7 +209,8 @@ def run_recorded_trial(
     metrics: Callable[[dict[str, np.ndarray], dict[str, Any]], dict[str, Any]],
 ):
     """Run one trial of ``spec`` on an already wrapped ``env`` (closed afterwards): the episode,
-    the optional video, the metrics, the timeline. Shared by the Phase 2 and Phase 3 runners."""
+    the optional video and Rerun recording, the metrics, the timeline. Shared by the Phase 2 and
+    Phase 3 runners."""
     import time
 
     from tactilereflex_gym.experiments.common import TrialResult
@@ -207,19 +219,29 @@ def run_recorded_trial(
     if spec.video_path:
         video = VideoRecorder(spec.video_path, fps=control_hz_of(env),
                               stride=int(spec.options.get("video_stride", VIDEO_STRIDE)),
-                              fmt=spec.options.get("video_format", "auto"))
+                              fmt=spec.options.get("video_format", "auto"),
+                              params=getattr(env, "params", None), horizon_s=episode_horizon_s(env, max_steps))
+    rerun = None
+    if spec.rerun_path:
+        rerun = RerunRecorder(spec.rerun_path, params=getattr(env, "params", None), name=spec.label,
+                              metadata={"trial": spec.label, "seed": spec.seed, "condition": spec.condition})
     t0 = time.perf_counter()
     try:
-        series, last = run_episode(env, policy, seed=spec.seed, max_steps=max_steps, video=video, caption=caption)
+        series, last = run_episode(env, policy, seed=spec.seed, max_steps=max_steps, video=video, caption=caption,
+                                   rerun=rerun)
         timeline = env_timeline(env)
         threshold = deform_threshold_mm(env)
     finally:
         env.close()
+        if rerun is not None:
+            rerun.close()
     result = metrics(series, last)
     result["deform_threshold_mm"] = threshold
     if video is not None:
         path = video.close()
         result["video"] = str(path) if path else ""
+    if rerun is not None:
+        result["rerun"] = str(rerun.path)
     return TrialResult(spec=spec, metrics=result, series=series, wall_s=time.perf_counter() - t0,
                        timeline=timeline)
 
