@@ -13,11 +13,15 @@ $(STAMP): pyproject.toml
 	@if ! ldconfig -p | grep -q libEGL_mesa; then \
 	    (command -v apt-get >/dev/null && (apt-get update -qq && apt-get install -y -qq libegl1 libegl-mesa0 libgl1-mesa-dri libosmesa6 >/dev/null)) \
 	    || echo "warning: could not install Mesa EGL; scene-camera rendering will be unavailable"; fi
+	@# Virtual X server and the X libraries GLFW loads, for the live viewer's window test (tests/test_viewer.py).
+	@if ! command -v Xvfb >/dev/null; then \
+	    (command -v apt-get >/dev/null && (apt-get update -qq && apt-get install -y -qq xvfb libglx-mesa0 libxrandr2 libxinerama1 libxcursor1 libxi6 libxkbcommon0 >/dev/null)) \
+	    || echo "warning: could not install Xvfb; the viewer's window test will be skipped"; fi
 	$(PYTHON) -m venv $(VENV)
 	$(PIP) install -q --upgrade pip
 	@# torch first, pinned: the CPU build is on local disk; an unpinned torch pulls a CUDA build.
 	$(PIP) install -q torch==2.13.0
-	$(PIP) install -q -e ".[rl,real,dev]"
+	$(PIP) install -q -e ".[rl,real,dev,video,viz]"
 	touch $(STAMP)
 
 install: $(STAMP)

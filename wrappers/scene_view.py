@@ -29,11 +29,12 @@ STREAM_MIN_FLOW_ML = 0.005
 
 
 def frame_camera(world, cam=None, azimuth: float = VIEW_AZIMUTH_DEG, elevation: float = VIEW_ELEVATION_DEG,
-                 fill: float = VIEW_FILL):
+                 fill: float = VIEW_FILL, lookat_dz: float = 0.0):
     """A free ``mujoco.MjvCamera`` looking at the arm base, the cup and the target together.
 
     The look-at point and distance come from the bounding box of those bodies at the current
-    state (call it after reset), so a changed scene layout stays in view."""
+    state (call it after reset), so a changed scene layout stays in view. ``lookat_dz`` (m) moves
+    the look-at point down (< 0) to put the bodies higher in the picture."""
     import mujoco
 
     m, d = world.model, world.data
@@ -49,7 +50,7 @@ def frame_camera(world, cam=None, azimuth: float = VIEW_AZIMUTH_DEG, elevation: 
     lo, hi = pts.min(0), pts.max(0)
     cam = cam if cam is not None else mujoco.MjvCamera()
     cam.type = mujoco.mjtCamera.mjCAMERA_FREE
-    cam.lookat[:] = (lo + hi) / 2
+    cam.lookat[:] = (lo + hi) / 2 + np.array([0.0, 0.0, lookat_dz])
     # the box must fit the vertical field of view with some margin
     size = float(np.linalg.norm(hi - lo))
     fovy = math.radians(float(m.vis.global_.fovy))
