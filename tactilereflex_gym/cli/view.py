@@ -5,7 +5,6 @@ force), pause, single step and reset."""
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 
 from tactilereflex_gym.sim.cup import CUP_TYPES
@@ -43,9 +42,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 
 def run(args: argparse.Namespace) -> int:
-    # MuJoCo's viewer opens its own GLFW window; the headless default (EGL) only serves offscreen
-    # renderers, so it is left as the user set it.
-    os.environ.setdefault("MUJOCO_GL", "egl")
+    # MuJoCo's viewer opens its own GLFW window whatever MUJOCO_GL says (that only picks the
+    # backend of offscreen renderers), so the command line's headless default can stay.
     from tactilereflex_gym.apps.viewer import NoDisplayError, run_viewer
     from tactilereflex_gym.apps.viewer_session import ViewerOptions
 
@@ -53,9 +51,6 @@ def run(args: argparse.Namespace) -> int:
                          reflex=args.reflex == "on", seed=args.seed, params=args.params, effort=args.effort)
     try:
         return run_viewer(opts, max_steps=args.max_steps)
-    except NoDisplayError as exc:
-        print(f"tactilereflex view: error: {exc}", file=sys.stderr)
-        return 2
-    except (FileNotFoundError, ValueError) as exc:
+    except (NoDisplayError, FileNotFoundError, ValueError) as exc:
         print(f"tactilereflex view: error: {exc}", file=sys.stderr)
         return 2
