@@ -18,7 +18,7 @@ from tactilereflex_gym.contract import control_hz_of
 from tactilereflex_gym.experiments.episode import STATE_CODES, EpisodeRecorder
 from tactilereflex_gym.experiments.video import VideoRecorder
 from tactilereflex_gym.reflex.params import ReflexParams
-from tactilereflex_gym.wrappers.rerun_recorder import RerunRecorder, contact_masks
+from tactilereflex_gym.wrappers.rerun_recorder import RerunRecorder, contact_masks, require_rerun
 from tactilereflex_gym.wrappers.scene_view import SceneView
 
 logger = logging.getLogger(__name__)
@@ -126,8 +126,6 @@ def rerun_paths(path: str | Path | None, tags: list[str]) -> dict[str, str]:
     several at once). Checks that rerun-sdk is installed first."""
     if path is None:
         return {}
-    from tactilereflex_gym.wrappers.rerun_recorder import require_rerun
-
     require_rerun()
     path = Path(path)
     stem = path.with_suffix("")
