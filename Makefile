@@ -17,7 +17,7 @@ $(STAMP): pyproject.toml
 	$(PIP) install -q --upgrade pip
 	@# torch first, pinned: the CPU build is on local disk; an unpinned torch pulls a CUDA build.
 	$(PIP) install -q torch==2.13.0
-	$(PIP) install -q -e ".[rl,real,dev]"
+	$(PIP) install -q -e ".[rl,real,dev,scale]"
 	touch $(STAMP)
 
 install: $(STAMP)

@@ -6,6 +6,7 @@ import argparse
 import sys
 
 from tactilereflex_gym.apps.real_options import add_real_robot_arguments, config_from_args
+from tactilereflex_gym.cli.backend_options import add_backend_args, resolved_workers
 from tactilereflex_gym.sim.cup import CUP_TYPES
 
 
@@ -24,6 +25,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--flow-backend", default=None, choices=("farneback_roi", "farneback_full", "dis"),
                    help="shear backend to calibrate for (default: the parameters' default)")
     p.add_argument("--no-progress", action="store_true")
+    add_backend_args(p.add_argument_group("where the simulated episodes run"), what="protocol episode")
     real = p.add_argument_group("real robot (--real; --resolution also sizes the simulated sensor)")
     real.add_argument("--real", action="store_true", help="run the protocol on the real Piper + MC-Tac sensors")
     add_real_robot_arguments(real)
@@ -60,6 +62,8 @@ def run(args: argparse.Namespace) -> int:
             cup=args.cup, out_dir=args.out, episodes=args.episodes, seed=args.seed,
             static_hold_s=args.static_hold_s, base=base, progress=not args.no_progress,
             tactile=TactileConfig(width=w, height=h),
+            workers=resolved_workers(args),
+            backend=args.backend, address=args.address,
         )
     except (ValueError, RuntimeError) as exc:
         print(f"tactilereflex calibrate: error: {exc}", file=sys.stderr)

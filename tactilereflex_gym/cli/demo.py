@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import argparse
 
+from tactilereflex_gym.cli.backend_options import describe
 from tactilereflex_gym.cli.pour import add_common_pour_args
 
 DEMO_TRIALS = 3
@@ -28,5 +29,5 @@ def run(args: argparse.Namespace) -> int:
     from tactilereflex_gym.cli.pour import run as run_pour_cli
 
     print(f"TactileReflex demo: pour {args.volumes} ml, frozen effort vs reflex (config D), "
-          f"{args.trials} trial(s) each, {args.workers} worker(s) -> {args.out}")
+          f"{args.trials} trial(s) each, {describe(args)} -> {args.out}")
     return run_pour_cli(args)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from tactilereflex_gym.experiments.common import default_workers
+from tactilereflex_gym.cli.backend_options import add_backend_args, describe, resolved_workers
 from tactilereflex_gym.sim.cup import CUP_TYPES
 
 
@@ -15,7 +15,7 @@ def add_common_pour_args(p: argparse.ArgumentParser, trials: int, out: str) -> N
     p.add_argument("--trials", type=int, default=trials, help="trials per volume and condition")
     p.add_argument("--out", default=out, help="results folder")
     p.add_argument("--params", default=None, help="calibrated params.json (default: shipped calibration)")
-    p.add_argument("--workers", type=int, default=default_workers(), help="parallel trial processes")
+    add_backend_args(p)
     p.add_argument("--seed", type=int, default=0, help="base seed (trial i gets the same seed in both conditions)")
     p.add_argument("--speed", type=float, default=1.0, help="trajectory replay speed (1 = as recorded)")
     p.add_argument("--no-video", action="store_true", help="skip the videos")
@@ -42,18 +42,20 @@ def run(args: argparse.Namespace) -> int:
             volumes=args.volumes,
             trials=args.trials,
             out=args.out,
-            workers=args.workers,
+            workers=resolved_workers(args),
+            backend=args.backend,
+            address=args.address,
             params_path=args.params,
             seed=args.seed,
             video=not args.no_video,
             progress=not args.no_progress,
             speed=args.speed,
         )
-    except (FileNotFoundError, ValueError) as exc:
+    except (FileNotFoundError, ValueError, RuntimeError) as exc:
         print(f"tactilereflex pour: error: {exc}", file=sys.stderr)
         return 2
     print(res.files["table"].read_text())
-    print(f"wall time: {res.wall_s:.1f} s ({args.workers} worker(s))")
+    print(f"wall time: {res.wall_s:.1f} s ({describe(args)})")
     for name, path in res.files.items():
         print(f"{name:>22}: {path}")
     return 0

@@ -1,5 +1,6 @@
 """Shared machinery of the Phase 2 / Phase 3 runners: calibrated parameters, seeded trial specs,
-and a (optionally process-parallel) trial pool with a progress bar.
+and a trial pool with a progress bar, on one of :mod:`~tactilereflex_gym.experiments.executor`'s
+backends (this machine's processes, or Ray).
 
 Seeds follow a paired design: trial ``i`` gets the same seed under every condition, so configs
 A-D (or frozen vs reflex) meet the same randomised perturbations and cup placements.
@@ -7,12 +8,11 @@ A-D (or frozen vs reflex) meet the same randomised perturbations and cup placeme
 
 from __future__ import annotations
 
+import functools
 import logging
-import multiprocessing as mp
 import os
 import time
 from collections.abc import Callable, Iterable, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -21,6 +21,13 @@ from typing import Any
 import numpy as np
 
 from tactilereflex_gym.envs.sim_base import shipped_calibration
+from tactilereflex_gym.experiments.executor import (  # noqa: F401 - ERR_WORKERS: the runners' own name for it
+    ERR_WORKERS,
+    JobFailed,
+    TrialExecutor,
+    check_workers,
+    make_executor,
+)
 from tactilereflex_gym.reflex.params import ReflexParams
 from tactilereflex_gym.sim.cup import CUP_TYPES
 
@@ -33,9 +40,9 @@ ERR_NO_CALIBRATION = (
 )
 ERR_UNKNOWN_CUP = "unknown cup {cup!r}: choose one of {choices}"
 ERR_TRIALS = "--trials must be a positive integer, got {trials!r}"
-ERR_WORKERS = "--workers must be a positive integer, got {workers!r}"
-ERR_TRIAL_FAILED = "trial {label} failed: {exc!r} (rerun it alone with --workers 1 to see the traceback)"
-
+ERR_TRIAL_FAILED = (
+    "trial {label} failed: {exc!r}; seed {seed} (rerun it alone with --workers 1 to see the traceback)"
+)
 
 def shipped_params_path(cup: str) -> Path:
     """Path of the calibrated parameter file shipped in the package for ``cup`` (640x480 frames)."""
@@ -150,46 +157,45 @@ def run_trials(
     workers: int = 1,
     desc: str = "trials",
     progress: bool = True,
+    backend: str = "process",
+    address: str | None = None,
+    executor: TrialExecutor | None = None,
 ) -> list[TrialResult]:
-    """Run ``fn`` on every spec, in ``workers`` processes (spawned: MuJoCo/EGL are not fork-safe).
+    """Run ``fn`` on every spec on ``backend`` (:func:`~tactilereflex_gym.experiments.executor.make_executor`:
+    ``workers`` spawned processes, or Ray tasks, locally or on the cluster at ``address``), or on
+    ``executor`` when given (left open for the caller's next runs).
 
-    Results come back in spec order. A trial that raises aborts the run with its label named;
-    a crashed simulation must never be silently counted as a success or a failure.
+    Results come back in spec order. A trial that raises aborts the run with its label and seed
+    named; a crashed simulation must never be silently counted as a success or a failure.
     """
     from tqdm.auto import tqdm
 
-    if not isinstance(workers, int) or isinstance(workers, bool) or workers < 1:
-        raise ValueError(ERR_WORKERS.format(workers=workers))
+    if backend == "process" or workers is not None:
+        check_workers(workers)
     results: list[TrialResult | None] = [None] * len(specs)
+    own = executor is None
+    ex = make_executor(backend, workers, address) if own else executor
     bar = tqdm(total=len(specs), desc=desc, unit="trial", disable=not progress, dynamic_ncols=True)
     try:
-        if workers == 1 or len(specs) <= 1:
-            for i, spec in enumerate(specs):
-                results[i] = _run_one(fn, spec)
-                bar.update(1)
-        else:
-            ctx = mp.get_context("spawn")
-            with ProcessPoolExecutor(max_workers=min(workers, len(specs)), mp_context=ctx) as pool:
-                futures = {pool.submit(_timed, fn, spec): i for i, spec in enumerate(specs)}
-                for fut in as_completed(futures):
-                    i = futures[fut]
-                    try:
-                        results[i] = fut.result()
-                    except Exception as exc:
-                        for other in futures:
-                            other.cancel()
-                        raise RuntimeError(ERR_TRIAL_FAILED.format(label=specs[i].label, exc=exc)) from exc
-                    bar.update(1)
+        for i, result in ex.run(functools.partial(_timed, fn), specs):
+            results[i] = result
+            bar.update(1)
+    except JobFailed as exc:
+        spec = specs[exc.index]
+        raise RuntimeError(ERR_TRIAL_FAILED.format(label=spec.label, seed=spec.seed, exc=exc.error)) from exc.error
     finally:
         bar.close()
+        if own:
+            ex.close()
     return [r for r in results if r is not None]
 
 
-def _run_one(fn: TrialFn, spec: TrialSpec) -> TrialResult:
-    try:
-        return _timed(fn, spec)
-    except Exception as exc:
-        raise RuntimeError(ERR_TRIAL_FAILED.format(label=spec.label, exc=exc)) from exc
+def where_text(backend: str, workers: int | None, address: str | None = None) -> str:
+    """"2 worker(s)" or "Ray (local instance)" / "Ray at ADDR", for the tables' headers."""
+    if backend == "process":
+        return f"{workers} worker(s)"
+    return "Ray (" + (f"cluster {address}" if address else "local instance") + (
+        f", at most {workers} trials in flight)" if workers else ")")
 
 
 def default_workers() -> int:

@@ -57,6 +57,7 @@ ERR_NOT_STARTED = "ProtocolRecorder.add() before start(): record no-contact fram
 ERR_ALREADY_STARTED = "ProtocolRecorder.add_noise_frame() after start(): the noise floor is already fixed"
 ERR_EMPTY = "ProtocolRecorder has no protocol frames: nothing to calibrate"
 ERR_EPISODES = "episodes must be a positive integer, got {value!r}"
+ERR_EPISODE_FAILED = "calibration episode {episode} (seed {seed}) failed: {exc!r}"
 WARN_THETA_C_FALLBACK = "{reason}; calibrated the other thresholds and kept the base theta_c"
 ERR_ENV_MISSING = (
     "the simulated calibration protocol needs the env {env_id} ({exc}); install the full package or run "
@@ -151,6 +152,23 @@ class ProtocolRecorder:
         self._noise = ([], [])
         logger.info("noise floor: tau=%g grey levels, n_min=%d px from %d frame pairs", tau, n_min, n)
         return self.params
+
+    @classmethod
+    def with_noise_floor(cls, params: ReflexParams, noise: list[NoiseFloor]) -> ProtocolRecorder:
+        """A recorder already started at ``params`` (tau, n_min from an earlier :meth:`start`), for one
+        episode recorded elsewhere (a worker) and merged back with :meth:`extend`; each episode
+        begins with :meth:`new_episode`."""
+        rec = cls(params)
+        rec.params, rec.noise = params, list(noise)
+        rec.proxies = TactileProxies(params)
+        return rec
+
+    def extend(self, other: ProtocolRecorder) -> None:
+        """Append ``other``'s protocol frames (same noise floor) after this recorder's own."""
+        self._readings += other._readings
+        self._events += other._events
+        self._slip += other._slip
+        self._episode += other._episode
 
     def new_episode(self, left: np.ndarray, right: np.ndarray) -> None:
         """Start a further trial: new no-contact reference, EMA and previous frame cleared."""
@@ -285,6 +303,7 @@ def drive_sim_protocol(
     stats: SimProtocolStats | None = None,
     liftoff_slip_frames: int = 3,
     settle_frames: int = 6,
+    first_episode: int = 0,
 ) -> SimProtocolStats:
     """Run one protocol episode per seed into ``recorder``.
 
@@ -299,6 +318,7 @@ def drive_sim_protocol(
     each liftoff (the weight transfer onto the gel); 0 keeps the env's label only. ``static``
     frames within ``settle_frames`` cycles of the policy's hold command (``policy.hold_age``) are
     labelled ``settle``: the grasp is still settling, which is not the sensor's noise.
+    ``first_episode`` numbers the episodes from there (one episode of a protocol run per worker).
     """
     from tqdm.auto import tqdm
 
@@ -306,7 +326,7 @@ def drive_sim_protocol(
     policy = policy if policy is not None else ScriptedGrasp()
     u = env.unwrapped
     hz = control_hz_of(env)
-    for ep, seed in enumerate(seeds):
+    for ep, seed in enumerate(seeds, start=first_episode):
         obs, info = env.reset(seed=int(seed))
         stats.seeds.append(int(seed))
         sensor, data = _sim_parts(env)
@@ -355,6 +375,88 @@ def drive_sim_protocol(
     return stats
 
 
+@dataclass(frozen=True)
+class ProtocolEpisodeJob:
+    """One episode of the simulated protocol (picklable: a worker process or Ray task runs it)."""
+
+    episode: int
+    seed: int
+    env_kwargs: dict
+    effort: float
+    params: ReflexParams
+    noise: tuple
+    progress: bool = False
+
+
+@dataclass
+class ProtocolEpisodeRecord:
+    """What :func:`record_protocol_episode` returns: its frames in a recorder and its statistics."""
+
+    recorder: ProtocolRecorder
+    stats: SimProtocolStats
+
+
+def _protocol_env(env_kwargs: dict):
+    import gymnasium
+
+    from tactilereflex_gym.envs.registration import register_envs
+
+    try:
+        register_envs()
+        return gymnasium.make(ENV_ID, **env_kwargs)
+    except (ImportError, gymnasium.error.Error) as exc:  # pragma: no cover - depends on the install
+        raise RuntimeError(ERR_ENV_MISSING.format(env_id=ENV_ID, exc=exc)) from exc
+
+
+def record_protocol_episode(job: ProtocolEpisodeJob) -> ProtocolEpisodeRecord:
+    """One protocol episode in a fresh env, at the run's noise floor (worker entry point).
+
+    The env is rebuilt per episode: a reset fully reseeds it (physics, cup, sensor noise), so the
+    frames equal those of the same episode in one env reused across episodes.
+    """
+    recorder = ProtocolRecorder.with_noise_floor(job.params, list(job.noise))
+    env = _protocol_env(job.env_kwargs)
+    try:
+        stats = drive_sim_protocol(env, recorder, [job.seed], policy=ScriptedGrasp(effort=job.effort),
+                                   progress=job.progress, first_episode=job.episode)
+    finally:
+        recorder.close()
+        env.close()
+    recorder.proxies = None  # threads do not travel back from a worker; the frames are what counts
+    return ProtocolEpisodeRecord(recorder=recorder, stats=stats)
+
+
+def _noise_floor(env_kwargs: dict, seed: int, base: ReflexParams | None,
+                 noise_frames: int = 30) -> tuple[ProtocolRecorder, int]:
+    """The protocol's first step, before any episode: the open gripper's frames after the first
+    reset (as :func:`drive_sim_protocol` renders them) fix tau and n_min for the whole run."""
+    env = _protocol_env(env_kwargs)
+    recorder = ProtocolRecorder(base)
+    try:
+        env.reset(seed=int(seed))
+        sensor, data = _sim_parts(env)
+        pairs = [env.unwrapped.tactile_frames()]
+        if sensor is not None and data is not None:
+            pairs += [sensor.render(data) for _ in range(noise_frames)]
+        for left, right in pairs:
+            recorder.add_noise_frame(left, right)
+        recorder.start()
+    finally:
+        env.close()
+    return recorder, len(pairs)
+
+
+def _merge_stats(total: SimProtocolStats, part: SimProtocolStats) -> None:
+    total.episodes += part.episodes
+    total.frames += part.frames
+    for k, v in part.event_frames.items():
+        total.event_frames[k] = total.event_frames.get(k, 0) + v
+    total.slip_frames += part.slip_frames
+    total.dropped += part.dropped
+    total.unstable += part.unstable
+    total.seeds += part.seeds
+
+
 def run_sim_calibration(
     cup: str,
     out_dir: str | Path,
@@ -366,39 +468,59 @@ def run_sim_calibration(
     progress: bool = True,
     env_kwargs: dict | None = None,
     effort: float | None = None,
+    workers: int = 1,
+    backend: str = "process",
+    address: str | None = None,
 ) -> tuple[CalibrationResult, dict[str, Path]]:
     """The whole Phase 1 in simulation for one cup: protocol episodes, calibration, reports.
 
-    ``static_hold_s`` per episode (6 x 20 s = the paper's 2 min of static hold in total).
+    ``static_hold_s`` per episode (6 x 20 s = the paper's 2 min of static hold in total). The
+    noise floor comes from the first reset's open-gripper frames; then the episodes run as
+    independent trials on ``backend`` (``workers`` processes, or Ray tasks locally or on the
+    cluster at ``address``), each in its own env, and are merged in episode order: the result does
+    not depend on where they ran.
     """
+    from tqdm.auto import tqdm
+
+    from tactilereflex_gym.experiments.executor import JobFailed, make_executor
+
     if cup not in CUP_TYPES:
         raise ValueError(ERR_UNKNOWN_CUP.format(cup=cup, choices=CUP_TYPES))
     if not (isinstance(episodes, int) and episodes > 0):
         raise ValueError(ERR_EPISODES.format(value=episodes))
-    import gymnasium
-
-    from tactilereflex_gym.envs.registration import register_envs
-
+    kwargs = dict(cup=cup, static_hold_s=static_hold_s, volume_ml=PROTOCOL_VOLUME_ML, **(env_kwargs or {}))
+    if tactile is not None:
+        kwargs["tactile"] = tactile
+    hold_effort = HOLD_EFFORT[cup] if effort is None else float(effort)
+    seeds = [seed + i for i in range(episodes)]
+    recorder, n_noise = _noise_floor(kwargs, seeds[0], base)
+    serial = backend == "process" and (workers or 1) == 1
+    jobs = [ProtocolEpisodeJob(episode=i, seed=s, env_kwargs=kwargs, effort=hold_effort, params=recorder.params,
+                               noise=tuple(recorder.noise), progress=progress and serial)
+            for i, s in enumerate(seeds)]
+    parts: list[ProtocolEpisodeRecord | None] = [None] * episodes
+    bar = tqdm(total=episodes, desc=f"calibration {cup}", unit="episode", disable=not progress or serial)
     try:
-        register_envs()
-        kwargs = dict(cup=cup, static_hold_s=static_hold_s, volume_ml=PROTOCOL_VOLUME_ML, **(env_kwargs or {}))
-        if tactile is not None:
-            kwargs["tactile"] = tactile
-        env = gymnasium.make(ENV_ID, **kwargs)
-    except (ImportError, gymnasium.error.Error) as exc:  # pragma: no cover - depends on the install
-        raise RuntimeError(ERR_ENV_MISSING.format(env_id=ENV_ID, exc=exc)) from exc
-    recorder = ProtocolRecorder(base)
+        with make_executor(backend, workers, address) as ex:
+            for i, part in ex.run(record_protocol_episode, jobs):
+                parts[i] = part
+                bar.update(1)
+    except JobFailed as exc:
+        raise RuntimeError(ERR_EPISODE_FAILED.format(episode=exc.index, seed=seeds[exc.index], exc=exc.error)) \
+            from exc.error
+    finally:
+        bar.close()
+    stats = SimProtocolStats(noise_frames=n_noise)
     try:
-        grasp = ScriptedGrasp(effort=HOLD_EFFORT[cup] if effort is None else effort)
-        stats = drive_sim_protocol(env, recorder, [seed + i for i in range(episodes)], policy=grasp,
-                                   progress=progress)
+        for part in parts:
+            recorder.extend(part.recorder)
+            _merge_stats(stats, part.stats)
         recording = recorder.recording()
     finally:
         recorder.close()
-        env.close()
     out = Path(out_dir)
     meta = {"cup": cup, "episodes": episodes, "seed": seed, "static_hold_s": static_hold_s,
-            "hold_effort": grasp.effort, "close_step_m": grasp.close_step,
+            "hold_effort": hold_effort, "close_step_m": ScriptedGrasp().close_step,
             "source": "simulation", "env": ENV_ID, "stats": stats.__dict__}
     return calibrate_and_write(recording, out, cup=cup, base=recorder.params, meta=meta)
 

@@ -124,9 +124,12 @@ def run_ablation(
     env_id: str = ENV_ID,
     env_kwargs: Mapping[str, Any] | None = None,
     max_steps: int = DEFAULT_MAX_STEPS,
+    backend: str = "process",
+    address: str | None = None,
 ) -> AblationResult:
     """Run the ablation and write ``trials.csv``, ``table.md``, ``ablation_timeseries.png``,
-    ``series.npz`` and one video per config (trial 0) into ``out``."""
+    ``series.npz`` and one video per config (trial 0) into ``out``. ``backend``/``address``/``workers``:
+    where the trials run (:func:`~tactilereflex_gym.experiments.executor.make_executor`)."""
     bad = [c for c in configs if c not in CONFIGS]
     if bad:
         raise ValueError(ERR_CONFIG.format(bad=bad, choices=CONFIGS))
@@ -151,14 +154,15 @@ def run_ablation(
         for i, s in enumerate(seeds)
     ]
     t0 = time.perf_counter()
-    results = common.run_trials(specs, run_ablation_trial, workers=workers, desc=f"ablation {cup}", progress=progress)
+    results = common.run_trials(specs, run_ablation_trial, workers=workers, desc=f"ablation {cup}", progress=progress,
+                                backend=backend, address=address)
     wall = time.perf_counter() - t0
     rows = [r.row() for r in results]
     table = report.ablation_table(rows)
     files = {
         "csv": report.write_csv(rows, outp / "trials.csv"),
         "table": report.write_markdown(
-            _table_header(cup, trials, ppath, wall, workers) + report.params_summary(params) + "\n\n" + table,
+            _table_header(cup, trials, ppath, wall, common.where_text(backend, workers, address)) + report.params_summary(params) + "\n\n" + table,
             outp / "table.md",
             title="Phase 2 ablation",
         ),
@@ -178,13 +182,13 @@ def run_ablation(
             files[f"video_{r.spec.condition}"] = Path(r.metrics["video"])
     (outp / "run.json").write_text(
         json.dumps({"cup": cup, "trials": trials, "seed": seed, "workers": workers, "params": str(ppath),
-                    "wall_s": wall, "configs": list(configs)}, indent=2)
+                    "wall_s": wall, "configs": list(configs), "backend": backend, "address": address}, indent=2)
     )
     return AblationResult(out=outp, results=results, table=table, files=files, wall_s=wall)
 
 
-def _table_header(cup: str, trials: int, ppath: Path, wall: float, workers: int) -> str:
+def _table_header(cup: str, trials: int, ppath: Path, wall: float, where: str) -> str:
     return (
         f"Cup: {cup}; N = {trials} per config; thresholds from `{common.display_path(ppath)}`; "
-        f"wall time {wall:.0f} s with {workers} worker(s).\n\n"
+        f"wall time {wall:.0f} s with {where}.\n\n"
     )

@@ -206,9 +206,12 @@ def run_pour(
     env_kwargs: Mapping[str, Any] | None = None,
     hold_s: float = HOLD_S,
     speed: float = 1.0,
+    backend: str = "process",
+    address: str | None = None,
 ) -> PourResult:
     """Run the pour experiment and write ``trials.csv``, ``table.md``, ``pour_timeseries.png``,
-    ``series.npz`` and one video per (volume, condition) (trial 0) into ``out``."""
+    ``series.npz`` and one video per (volume, condition) (trial 0) into ``out``. ``backend``/``address``/
+    ``workers``: where the trials run (:func:`~tactilereflex_gym.experiments.executor.make_executor`)."""
     bad = [c for c in conditions if c not in CONDITIONS]
     if bad:
         raise ValueError(ERR_CONDITION.format(bad=bad, choices=CONDITIONS))
@@ -241,7 +244,8 @@ def run_pour(
         for i, s in enumerate(seeds)
     ]
     t0 = time.perf_counter()
-    results = common.run_trials(specs, run_pour_trial, workers=workers, desc=f"pour {cup}", progress=progress)
+    results = common.run_trials(specs, run_pour_trial, workers=workers, desc=f"pour {cup}", progress=progress,
+                                backend=backend, address=address)
     wall = time.perf_counter() - t0
     rows = [r.row() for r in results]
     table = report.pour_table(rows)
@@ -250,7 +254,7 @@ def run_pour(
         by_vol.setdefault(float(r.spec.volume_ml), {}).setdefault(r.spec.condition, []).append(r.series)
     header = (
         f"Cup: {cup}; N = {trials} per condition and volume; thresholds from `{common.display_path(ppath)}`; "
-        f"wall time {wall:.0f} s with {workers} worker(s).\n\n" + report.params_summary(params) + "\n\n"
+        f"wall time {wall:.0f} s with {common.where_text(backend, workers, address)}.\n\n" + report.params_summary(params) + "\n\n"
     )
     files = {
         "csv": report.write_csv(rows, outp / "trials.csv"),
@@ -266,6 +270,6 @@ def run_pour(
     (outp / "run.json").write_text(
         json.dumps({"cup": cup, "volumes": vols, "trials": trials, "seed": seed, "workers": workers,
                     "params": str(ppath), "wall_s": wall, "conditions": list(conditions), "hold_s": hold_s,
-                    "speed": speed}, indent=2)
+                    "speed": speed, "backend": backend, "address": address}, indent=2)
     )
     return PourResult(out=outp, results=results, table=table, files=files, wall_s=wall)
