@@ -301,3 +301,9 @@ def _on_grid(ep: dict[str, np.ndarray], y: np.ndarray, grid: np.ndarray) -> np.n
     idx = np.searchsorted(t, grid, side="right") - 1
     vals = np.where(idx >= 0, y[np.clip(idx, 0, None)], np.nan)
     return np.where(grid <= t[-1] + 1e-9, vals, np.nan)
+
+
+def report_rows(path: str | Path) -> list[dict[str, str]]:
+    """The rows of a sweep's ``results.csv``."""
+    with Path(path).open() as fh:
+        return list(csv.DictReader(fh))
