@@ -132,18 +132,44 @@ def _make_model(args: argparse.Namespace, venv, tb: str | None):
     )
 
 
+def make_worker_env(cfg: LearningEnvConfig, demo):
+    """:func:`make_learning_env` in a training process (the learner's own, or a SubprocVecEnv worker)."""
+    _single_threaded_opencv()
+    return make_learning_env(cfg, demo)
+
+
+def _single_threaded_opencv() -> None:
+    # Each env process runs one env on one core: OpenCV's own thread pool (one thread per core, inside
+    # Farneback, blur, resize) only fights the other env processes and the learner; results are the same.
+    import cv2
+
+    cv2.setNumThreads(1)
+
+
+def _fast_torch_defaults() -> None:
+    # torch.distributions checks its arguments each time a distribution is built, i.e. on every policy
+    # forward pass; the checks only raise on invalid (NaN) parameters and never change a value.
+    import torch
+
+    torch.distributions.Distribution.set_default_validate_args(False)
+
+
 def train(args: argparse.Namespace) -> dict[str, Any]:
     """Train, evaluate and save; returns the summary also written to ``out/summary.json``."""
     import torch
     from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback, EvalCallback
     from stable_baselines3.common.env_util import make_vec_env
-    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+    from stable_baselines3.common.vec_env import SubprocVecEnv
+
+    from .vec_env import LeanDummyVecEnv
 
     if not isinstance(args.total_timesteps, int) or args.total_timesteps <= 0:
         raise ValueError(ERR_TIMESTEPS.format(n=args.total_timesteps))
     if args.max_minutes is not None and not args.max_minutes > 0:
         raise ValueError(ERR_MINUTES.format(m=args.max_minutes))
     torch.set_num_threads(max(1, args.torch_threads))
+    _fast_torch_defaults()
+    _single_threaded_opencv()
     cfg = config_from_args(args)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -152,11 +178,11 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
     mapping = ActionMapping.for_space(probe.action_space, mode=cfg.action_mode, demo=demo, control_hz=cfg.control_hz)
     probe.close()
 
-    env_fn = functools.partial(make_learning_env, cfg, demo)
-    vec_cls = SubprocVecEnv if (args.vec == "subproc" and args.n_envs > 1) else DummyVecEnv
+    env_fn = functools.partial(make_worker_env, cfg, demo)
+    vec_cls = SubprocVecEnv if (args.vec == "subproc" and args.n_envs > 1) else LeanDummyVecEnv
     monitor_kwargs = {"info_keywords": ("is_success",)}
     venv = make_vec_env(env_fn, n_envs=args.n_envs, seed=args.seed, vec_env_cls=vec_cls, monitor_kwargs=monitor_kwargs)
-    eval_env = make_vec_env(env_fn, n_envs=1, seed=args.seed + 10_000, vec_env_cls=DummyVecEnv)
+    eval_env = make_vec_env(env_fn, n_envs=1, seed=args.seed + 10_000, vec_env_cls=LeanDummyVecEnv)
 
     tb = None if args.no_tensorboard else str(out / "tb")
     model = _make_model(args, venv, tb)
