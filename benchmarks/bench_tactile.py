@@ -1,7 +1,10 @@
 """Speed of the simulated tactile sensors: both images per call, on one core.
 
 Targets (issue 4): <= 10 ms at 640x480 and <= 2 ms at 160x120 for both sensors; a full env step
-with both images >= 100 steps/s at 640x480 and >= 400 steps/s at 160x120.
+with both images >= 100 steps/s at 640x480 and >= 400 steps/s at 160x120 *at 50 Hz* (10 physics
+steps per env step, the step those targets were sized for). At the env's default 12 Hz a step is
+one 1/12 s control period (42 physics steps with noslip), so there the figure is simulated seconds
+per CPU second, with the same targets restated: >= 2 (640x480) and >= 8 (160x120) (issue 19).
 
     MUJOCO_GL=egl .venv/bin/python benchmarks/bench_tactile.py [--frames 200] [--env [--control-hz 12]]
 """
@@ -76,6 +79,10 @@ def bench_env(size: tuple[int, int] | None, steps: int, control_hz: float) -> tu
     return 1.0 / min(per_step), 1.0 / float(np.median(per_step))
 
 
+ENV_TARGET_50HZ = (100, 400)
+"""Env steps/s with both images at 50 Hz, 640x480 / 160x120 (= 2 / 8 simulated s per CPU s)."""
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--frames", type=int, default=200)
@@ -95,11 +102,16 @@ def main() -> None:
             print(f"  {size[0]}x{size[1]} {label}: {ms:6.2f} ms wall, {cpu:6.2f} ms CPU  (target <= {target} ms)")
     if args.env:
         print(f"env steps at {args.control_hz:g} Hz (CPU time; best / median of {ENV_BLOCK_STEPS}-step blocks)")
-        for size, target in (((640, 480), 100), ((160, 120), 400), (None, None)):
+        for size, target in (((640, 480), ENV_TARGET_50HZ[0]), ((160, 120), ENV_TARGET_50HZ[1]), (None, None)):
             rate = bench_env(size, 300, args.control_hz)
             if rate is not None:
                 label = f"{size[0]}x{size[1]}" if size else "no images"
-                goal = f"  (target >= {target} steps/s)" if target else ""
+                if not target:
+                    goal = ""
+                elif args.control_hz == 50.0:
+                    goal = f"  (target >= {target} steps/s at 50 Hz)"
+                else:
+                    goal = f"  (target >= {target / 50.0:g} simulated s per CPU s)"
                 print(f"  {label:9s}: {rate[0]:6.1f} / {rate[1]:6.1f} steps/s = "
                       f"{rate[0] / args.control_hz:5.1f} simulated s per CPU s{goal}")
 
