@@ -50,6 +50,23 @@ def _timed(cls, name: str, bucket: str, acc: dict[str, float]) -> None:
     setattr(cls, name, wrapper)
 
 
+def _cpu_clock(acc: dict[str, float]) -> None:
+    """CPU seconds of this process (all its threads) inside ``PPO.learn``: with one worker the whole
+    training step runs here, and CPU time is far less sensitive to a shared machine's load than wall time."""
+    from stable_baselines3 import PPO
+
+    fn = PPO.learn
+
+    def learn(*args, **kwargs):
+        t0 = time.process_time()
+        try:
+            return fn(*args, **kwargs)
+        finally:
+            acc["learn_cpu"] += time.process_time() - t0
+
+    PPO.learn = learn
+
+
 def _instrument(acc: dict[str, float]) -> None:
     from stable_baselines3 import PPO
     from stable_baselines3.common.policies import ActorCriticPolicy
@@ -90,12 +107,15 @@ def measure(steps: int, workers: int, obs: str, breakdown: bool) -> dict:
     from tactilereflex_gym.policies.rl_training import train
 
     acc: dict[str, float] = defaultdict(float)
+    _cpu_clock(acc)
     if breakdown:
         _instrument(acc)
     with tempfile.TemporaryDirectory() as out:
         summary = train(_args(steps, workers, obs, out))
     res = {"workers": workers, "steps": summary["total_timesteps"], "wall_s": summary["wall_s"],
            "steps_per_s": summary["steps_per_s"]}
+    if workers == 1:  # SubprocVecEnv workers' CPU time is not this process's
+        res["steps_per_cpu_s"] = summary["total_timesteps"] / acc["learn_cpu"]
     if breakdown:
         n = summary["total_timesteps"]
         ms = {k: 1000.0 * v / n for k, v in acc.items()}
@@ -116,7 +136,9 @@ def measure(steps: int, workers: int, obs: str, breakdown: bool) -> dict:
 
 def _print(res: dict, label: str = "") -> None:
     tag = f"[{label}] " if label else ""
-    print(f"{tag}{res['workers']} worker(s): {res['steps']} steps in {res['wall_s']:.1f} s = {res['steps_per_s']:.1f} steps/s")
+    cpu = f", {res['steps_per_cpu_s']:.1f} steps per CPU second" if "steps_per_cpu_s" in res else ""
+    print(f"{tag}{res['workers']} worker(s): {res['steps']} steps in {res['wall_s']:.1f} s = "
+          f"{res['steps_per_s']:.1f} steps/s{cpu}")
     if "ms_per_step" in res:
         total = sum(res["ms_per_step"].values())
         for k, v in res["ms_per_step"].items():
@@ -150,6 +172,7 @@ def _compare(args: argparse.Namespace) -> int:
     trees = {"this": here, "other": Path(args.compare_tree).resolve()}
     script = Path(__file__).resolve()
     rates: dict[str, dict[int, list[float]]] = {k: defaultdict(list) for k in trees}
+    cpu_rates: dict[str, list[float]] = {k: [] for k in trees}
     for rnd in range(args.repeat):
         for name, tree in (trees.items() if rnd % 2 == 0 else reversed(trees.items())):
             cmd = [sys.executable, str(script), "--steps", str(args.steps), "--obs", args.obs, "--json",
@@ -160,10 +183,17 @@ def _compare(args: argparse.Namespace) -> int:
                 if line.startswith("{"):
                     r = json.loads(line)
                     rates[name][r["workers"]].append(r["steps_per_s"])
-                    print(f"round {rnd} {name:<5} {r['workers']} worker(s): {r['steps_per_s']:.1f} steps/s", flush=True)
+                    cpu = r.get("steps_per_cpu_s")
+                    if cpu:
+                        cpu_rates[name].append(cpu)
+                    print(f"round {rnd} {name:<5} {r['workers']} worker(s): {r['steps_per_s']:.1f} steps/s"
+                          + (f", {cpu:.1f} steps per CPU second" if cpu else ""), flush=True)
     for w in args.workers:
         a, b = max(rates["this"][w]), max(rates["other"][w])
         print(f"{w} worker(s): this tree {a:.1f} steps/s, other {b:.1f} (best of {args.repeat}): {a / b:.2f}x")
+    if cpu_rates["this"] and cpu_rates["other"]:
+        a, b = max(cpu_rates["this"]), max(cpu_rates["other"])
+        print(f"1 worker, per CPU second: this tree {a:.1f} steps, other {b:.1f} (best of {args.repeat}): {a / b:.2f}x")
     if 1 in args.workers and len(args.workers) > 1:
         for name in trees:
             one = max(rates[name][1])

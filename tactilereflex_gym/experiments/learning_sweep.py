@@ -154,8 +154,14 @@ def run_sweep(runs: Sequence[SweepRun], backend: str = "process", workers: int |
     failed: list[str] = []
     if not todo:
         return failed
-    Path(todo[0].out).mkdir(parents=True, exist_ok=True)
-    (Path(todo[0].out) / "sweep.json").write_text(json.dumps([asdict(r) for r in runs], indent=2))
+    out = Path(todo[0].out)
+    out.mkdir(parents=True, exist_ok=True)
+    # the plan of every sweep run into this folder (e.g. PPO and SAC at their own budgets), by run name
+    plan_file = out / "sweep.json"
+    known = {d["algo"] + d["reflex"] + str(d["seed"]): d for d in
+             (json.loads(plan_file.read_text()) if plan_file.is_file() else [])}
+    known.update({r.algo + r.reflex + str(r.seed): asdict(r) for r in runs})
+    plan_file.write_text(json.dumps(list(known.values()), indent=2))
     bar = tqdm(total=len(runs), initial=len(runs) - len(todo), desc="sweep", unit="run", disable=not progress)
     remaining = list(todo)
     with make_executor(backend, workers, address) as ex:
