@@ -70,3 +70,23 @@ def test_sweep_runs_once_resumes_and_aggregates(tmp_path):
     assert sorted(r["run"] for r in rows) == sorted(r.name for r in runs)
     assert files["curves"].stat().st_size > 0
     assert json.loads((tmp_path / "sweep.json").read_text())[0]["algo"] == "ppo"
+
+
+@pytest.mark.slow  # records a demonstration, clones it twice and evaluates both clones
+def test_bc_over_seeds_evaluates_each_clone_with_and_without_the_reflex(tmp_path):
+    pytest.importorskip("minari")
+    from tactilereflex_gym.policies import TrajectoryPolicy
+    from tactilereflex_gym.policies.demos import record_demonstrations
+    from tactilereflex_gym.policies.learning_env import LearningEnvConfig
+
+    cfg = LearningEnvConfig(env_id="stub", reflex=True, action_mode="absolute", policy_tactile_size=(48, 64))
+    record_demonstrations(tmp_path / "demos", "tactilereflex/stub-replay-v0", cfg,
+                          lambda env, rng: TrajectoryPolicy(env.unwrapped.demo_trajectory(), control_hz=12.0),
+                          n_episodes=1, seed=7)
+    bc = {"data": str(tmp_path / "demos"), "dataset_id": "tactilereflex/stub-replay-v0", "epochs": 2,
+          "eval_episodes": 1}
+    runs = ls.plan(tmp_path / "sweep", seeds=1, algos=("bc",), bc=bc)
+    assert ls.run_sweep(runs, workers=1, progress=False) == []
+    rows = {r["run"]: r for r in ls.report_rows(ls.aggregate(tmp_path / "sweep", png=False)["csv"])}
+    assert sorted(rows) == ["bc_reflex_off_seed0", "bc_reflex_on_seed0"]
+    assert all(r["episodes"] == "1" and r["success"] in ("0.0", "1.0") for r in rows.values())

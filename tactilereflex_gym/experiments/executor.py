@@ -124,6 +124,10 @@ class RayExecutor(TrialExecutor):
                 # a local instance sees this machine's files: its workers get the driver's import path,
                 # so a job function or env defined outside the installed package (a test, a script) imports
                 kwargs.update(num_cpus=num_cpus, runtime_env={"env_vars": _local_env_vars()})
+                # Ray lowers its workers' priority by 15 below the driver's; on a shared machine the
+                # trials then starve behind everyone else's work. They keep the priority the run was
+                # started with (`nice -n 10 tactilereflex ...` still applies to them).
+                os.environ.setdefault("RAY_worker_niceness", "0")
             else:
                 kwargs["address"] = address
             self.ray.init(**kwargs)
