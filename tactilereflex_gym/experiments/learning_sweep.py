@@ -23,6 +23,7 @@ import shutil
 import time
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
+from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -36,8 +37,9 @@ logger = logging.getLogger(__name__)
 ALGOS = ("ppo", "sac", "bc")
 REFLEX = ("on", "off")
 SUMMARY = "summary.json"
+SHIPPED_160X120 = str(resources.files("tactilereflex_gym") / "data" / "calibrated_soft_160x120.json")
 DEFAULT_TRAIN_ARGS = (
-    "--obs", "lowdim", "--params", "tactilereflex_gym/data/calibrated_soft_160x120.json",
+    "--obs", "lowdim", "--params", SHIPPED_160X120,
     "--tactile-resolution", "120", "160", "--n-envs", "1", "--vec", "dummy", "--eval-episodes", "5",
 )
 """The README's learning set-up: low-dimensional observation, 160x120 frames with the calibration
