@@ -284,7 +284,8 @@ def curves_figure(out: Path, png: Path, points: int = 50) -> Path:
             t_max = max(float(e["timesteps"][-1]) for e in eps if e.get("timesteps") is not None and e["timesteps"].size)
             grid = np.linspace(0, t_max, points)
             succ = np.array([_on_grid(e, _rolling(e["success"], ROLLING_EPISODES), grid) for e in eps])
-            dmg = np.array([_on_grid(e, np.cumsum(np.logical_or(e["deformed"] > 0, e["dropped"] > 0)), grid)
+            # no episode finished yet: no damage yet (whereas a success rate is unknown then)
+            dmg = np.array([_on_grid(e, np.cumsum(np.logical_or(e["deformed"] > 0, e["dropped"] > 0)), grid, 0.0)
                             for e in eps])
             for ax, curves in zip(row, (succ, dmg), strict=True):
                 mid, lo, hi = sweep_stats.band(curves)
@@ -302,13 +303,13 @@ def curves_figure(out: Path, png: Path, points: int = 50) -> Path:
     return png
 
 
-def _on_grid(ep: dict[str, np.ndarray], y: np.ndarray, grid: np.ndarray) -> np.ndarray:
+def _on_grid(ep: dict[str, np.ndarray], y: np.ndarray, grid: np.ndarray, before: float = math.nan) -> np.ndarray:
     """A per-episode series at the env steps of ``grid`` (step-wise: the value of the last episode
-    ended by then; NaN before the first and after this run's last episode)."""
+    ended by then; ``before`` before the first). After a run's last finished episode its value holds: the
+    runs of an arm share one budget, only their last, unfinished episodes differ."""
     t = ep["timesteps"]
     idx = np.searchsorted(t, grid, side="right") - 1
-    vals = np.where(idx >= 0, y[np.clip(idx, 0, None)], np.nan)
-    return np.where(grid <= t[-1] + 1e-9, vals, np.nan)
+    return np.where(idx >= 0, y[np.clip(idx, 0, None)], before)
 
 
 def report_rows(path: str | Path) -> list[dict[str, str]]:
