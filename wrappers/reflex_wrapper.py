@@ -31,6 +31,7 @@ from tactilereflex_gym.reflex.faults import FAULT_GRIPPER_STATE
 from tactilereflex_gym.reflex.hold import HoldStrategy
 from tactilereflex_gym.reflex.sensing import SensingError
 from tactilereflex_gym.reflex.supervisor import GraspSupervisor
+from tactilereflex_gym.wrappers.safety_cost import add_safety_info, yield_force_of
 
 logger = logging.getLogger(__name__)
 
@@ -232,6 +233,9 @@ class TactileReflexWrapper(gymnasium.ActionWrapper, gymnasium.utils.RecordConstr
         self._fetch_sensing()
         info = dict(info)
         info["reflex"] = dict(self._record)
+        params = self.supervisor.params
+        # the yield is drawn per episode (domain randomisation): read it each step
+        add_safety_info(info, self._record, yield_force_of(self.env), params.f_lim, params.e_lim)
         return obs, reward, terminated, truncated, info
 
     def action(self, action: Any) -> np.ndarray:

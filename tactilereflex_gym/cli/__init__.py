@@ -11,7 +11,7 @@ import importlib
 import os
 import sys
 
-SUBCOMMANDS = ("demo", "calibrate", "ablation", "pour", "fidelity", "real", "doctor")
+SUBCOMMANDS = ("demo", "calibrate", "ablation", "pour", "fidelity", "stress", "real", "doctor")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -43,6 +43,7 @@ _REFLEX_KEYS: dict[str, tuple[str, ...]] = {
     "p_hold": ("p_hold",),
     "n_slip": ("n_slip",),
     "n_protect": ("n_protect",),
+    "n_ceiling": ("n_ceiling",),
     "n_release": ("n_release",),
     "n_frozen_slip": ("n_frozen_slip",),
 }
@@ -57,7 +58,10 @@ _INFO_KEYS = (
     "water_remaining_ml",
     "slip_speed",
     "physics_unstable",
+    "cost",
 )
+_COST_TERMS = ("force", "slip", "contact")
+"""Terms of ``info["cost_terms"]`` (the reflex wrapper's safety cost) recorded as ``cost_<term>``."""
 
 
 def flatten(d: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
@@ -131,6 +135,9 @@ class EpisodeRecorder:
         for k in _INFO_KEYS:
             row[k] = _num(info.get(k))
         row["pad_fn_l"], row["pad_fn_r"] = _pair(info.get("pad_normal_force"))
+        terms = info.get("cost_terms")
+        for term in _COST_TERMS:
+            row[f"cost_{term}"] = _num(terms.get(term)) if isinstance(terms, Mapping) else math.nan
         self.rows.append(row)
         return row
 

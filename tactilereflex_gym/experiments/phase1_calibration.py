@@ -116,6 +116,7 @@ class ProtocolRecorder:
         self._events: list[str] = []
         self._slip: list[bool] = []
         self._episode: list[int] = []
+        self._gripper: list[tuple[float, float]] = []
         self._reference: tuple[np.ndarray, np.ndarray] | None = None
 
     @property
@@ -158,8 +159,11 @@ class ProtocolRecorder:
             raise RuntimeError(ERR_NOT_STARTED)
         self.proxies.set_reference(left, right)
 
-    def add(self, left: np.ndarray, right: np.ndarray, event: str, slip_true: bool, episode: int = 0):
-        """One protocol cycle; returns the ProxyReading. I_ref stays frozen during the protocol."""
+    def add(self, left: np.ndarray, right: np.ndarray, event: str, slip_true: bool, episode: int = 0,
+            gripper: tuple[float, float] | None = None):
+        """One protocol cycle; returns the ProxyReading. I_ref stays frozen during the protocol.
+        ``gripper``: the measured (stroke, effort) of this cycle; the recording carries the gripper
+        state (for e_lim / squeeze_lim) only when every cycle gave one."""
         if not self.started:
             raise RuntimeError(ERR_NOT_STARTED)
         reading = self.proxies.update(left, right, refresh_reference=False)
@@ -167,6 +171,7 @@ class ProtocolRecorder:
         self._events.append(str(event))
         self._slip.append(bool(slip_true))
         self._episode.append(int(episode))
+        self._gripper.append((math.nan, math.nan) if gripper is None else (float(gripper[0]), float(gripper[1])))
         return reading
 
     def __len__(self) -> int:
@@ -179,6 +184,7 @@ class ProtocolRecorder:
         return CalibrationRecording.from_readings(
             self._readings, self._events, self._slip, self.params, episode=self._episode, noise=self.noise,
             frame_shape=self._reference[0].shape[:2],
+            gripper=self._gripper if np.isfinite(self._gripper).all() else None,
         )
 
     def close(self) -> None:
@@ -343,7 +349,7 @@ def drive_sim_protocol(
             prev_label = label
             slip = bool(info.get("slip_true", False)) or (label == "liftoff" and run < liftoff_slip_frames)
             left, right = u.tactile_frames()
-            reading = recorder.add(left, right, label, slip, episode=ep)
+            reading = recorder.add(left, right, label, slip, episode=ep, gripper=u.gripper_state())
             stats.frames += 1
             stats.event_frames[label] = stats.event_frames.get(label, 0) + 1
             stats.slip_frames += slip

@@ -19,6 +19,10 @@ Two steps, because tau is needed before any contact support exists:
                  release window where R3 could fire (dual contact, EMA S_y < theta_q)
    f_stop        weakest contact-onset level min(F_n_raw L, R) over closings, which must
                  exceed P99.9 of the same signal on no-contact frames
+   e_lim         P99.9 of the measured gripper effort over static-hold frames (only when the
+                 recording carries the gripper state; the robust controller's ceiling)
+   squeeze_lim   P99.9 of (measured stroke at the closing stop - measured stroke) over
+                 static-hold frames (same condition)
    ============  =====================================================================
 
 Every threshold records its rule, percentile and sample counts (:class:`Derivation`); theta_s is
@@ -183,6 +187,9 @@ class CalibrationRecording:
     """The noise floor estimates (one per sensor) the recording was made with, for the report."""
     frame_shape: tuple[int, int] | None = None
     """(height, width) of the tactile frames: the pixel thresholds hold at this size only."""
+    gripper: np.ndarray | None = None
+    """(N, 2) measured (stroke m, effort counts) per frame, or None when the protocol did not record
+    it (then e_lim / squeeze_lim stay uncalibrated)."""
 
     def __post_init__(self) -> None:
         self.fn_raw = np.asarray(self.fn_raw, float)
@@ -197,7 +204,13 @@ class CalibrationRecording:
             a = getattr(self, name)
             if a.ndim != 2 or a.shape[1] != 2:
                 raise ValueError(ERR_RECORDING_WIDTH.format(name=name, shape=a.shape))
-        for name in ("sy_raw", "support", "cop_y_mean", "event", "slip_true", "episode"):
+        if self.gripper is not None:
+            self.gripper = np.asarray(self.gripper, float)
+            if self.gripper.ndim != 2 or self.gripper.shape[1] != 2:
+                raise ValueError(ERR_RECORDING_WIDTH.format(name="gripper", shape=self.gripper.shape))
+        for name in ("sy_raw", "support", "cop_y_mean", "event", "slip_true", "episode", "gripper"):
+            if getattr(self, name) is None:
+                continue
             got = len(getattr(self, name))
             if got != n:
                 raise ValueError(ERR_RECORDING_LENGTH.format(name=name, got=got, n=n))
@@ -220,8 +233,10 @@ class CalibrationRecording:
         episode: Iterable[int] | None = None,
         noise: list[NoiseFloor] | None = None,
         frame_shape: tuple[int, int] | None = None,
+        gripper: Iterable[tuple[float, float]] | None = None,
     ) -> CalibrationRecording:
-        """Build from the ProxyReadings of a run (``params`` = those the proxies ran with)."""
+        """Build from the ProxyReadings of a run (``params`` = those the proxies ran with);
+        ``gripper``: the measured (stroke, effort) of each frame, when recorded."""
         rs = list(readings)
         return cls(
             fn_raw=[(r.left.fn_raw, r.right.fn_raw) for r in rs],
@@ -236,6 +251,7 @@ class CalibrationRecording:
             episode=None if episode is None else list(episode),
             noise=list(noise or []),
             frame_shape=None if frame_shape is None else (int(frame_shape[0]), int(frame_shape[1])),
+            gripper=None if gripper is None else [tuple(g) for g in gripper],
         )
 
     def save(self, path: str | Path) -> Path:
@@ -246,6 +262,8 @@ class CalibrationRecording:
                  for k in ("tau", "n_min", "percentile", "n_frames", "n_pixels", "max_noise_support", "histogram")}
         if self.frame_shape is not None:
             extra["frame_shape"] = np.asarray(self.frame_shape, np.int64)
+        if self.gripper is not None:
+            extra["gripper"] = self.gripper
         np.savez_compressed(
             path, fn_raw=self.fn_raw, sy_raw=self.sy_raw, support=self.support, cop_y_mean=self.cop_y_mean,
             event=self.event.astype("U"), slip_true=self.slip_true, episode=self.episode,
@@ -270,6 +288,7 @@ class CalibrationRecording:
                 event=z["event"], slip_true=z["slip_true"], episode=z["episode"], tau=float(z["meta"][0]),
                 n_min=int(z["meta"][1]), flow_backend=str(z["flow_backend"]), noise=noise,
                 frame_shape=tuple(int(v) for v in z["frame_shape"]) if "frame_shape" in z else None,
+                gripper=z["gripper"] if "gripper" in z else None,
             )
 
 
@@ -606,13 +625,15 @@ def calibrate_thresholds(
     if not f_stop < f_lim:
         raise ValueError(ERR_FLIM_ORDER.format(f_stop=f_stop, f_lim=f_lim))
 
+    ceilings = _grip_ceilings(rec, static, f_stop, der, samples)
+
     der["tau"] = Derivation("tau", rec.tau, "P98 of |I - I_ref| over no-contact frames (estimate_noise_floor)",
                             98.0, sum(n.n_pixels for n in rec.noise), derived=bool(rec.noise))
     der["n_min"] = Derivation("n_min", rec.n_min, "max(kernel area, largest noise-only support + 1)",
                               None, sum(n.n_frames for n in rec.noise), derived=bool(rec.noise))
     params = base.replace(
         tau=rec.tau, n_min=rec.n_min, flow_backend=rec.flow_backend, theta_q=theta_q, theta_s=theta_s,
-        f_lim=f_lim, theta_c=theta_c, f_stop=f_stop,
+        f_lim=f_lim, theta_c=theta_c, f_stop=f_stop, **ceilings,
         source=f"noise-statistics calibration ({len(rec)} frames, backend {rec.flow_backend})",
         notes={"calibration": {k: {"value": d.value, "rule": d.rule, "derived": d.derived} for k, d in der.items()}},
     )
@@ -620,3 +641,50 @@ def calibrate_thresholds(
         params.notes[RESOLUTION_NOTE] = [rec.frame_shape[1], rec.frame_shape[0]]
     return CalibrationResult(params=params, derivations=der, heldout=heldout, insample=insample, samples=samples,
                              noise=list(rec.noise))
+
+
+def closing_stop_strokes(rec: CalibrationRecording, f_stop: float) -> np.ndarray:
+    """Per frame, the measured stroke at its episode's closing stop (the first frame of a
+    'closing' run with min(F_n_raw L, R) >= ``f_stop``, where Algorithm 1 sets p_hold); NaN for
+    frames before any stop or without a gripper recording."""
+    out = np.full(len(rec), np.nan)
+    if rec.gripper is None:
+        return out
+    fn_min = rec.fn_raw.min(axis=1)
+    for a, b in contiguous_runs(rec.event == "closing", rec.episode):
+        hit = np.flatnonzero(fn_min[a:b] >= f_stop)
+        if not hit.size:
+            continue
+        i = a + int(hit[0])
+        end = b
+        while end < len(rec) and rec.episode[end] == rec.episode[i] and rec.event[end] != "closing":
+            end += 1
+        out[i:end] = rec.gripper[i, 0]
+    return out
+
+
+def _grip_ceilings(rec: CalibrationRecording, static: np.ndarray, f_stop: float,
+                   der: dict[str, Derivation], samples: dict[str, np.ndarray]) -> dict[str, float | None]:
+    """e_lim and squeeze_lim from the static hold's measured gripper state (None without one)."""
+    if rec.gripper is None:
+        for name in ("e_lim", "squeeze_lim"):
+            der[name] = Derivation(name, math.nan, "not derived: the recording has no gripper state", derived=False)
+        return {}
+    effort = np.abs(rec.gripper[static, 1])
+    samples["static_effort"] = effort
+    e_lim = percentile(effort, 99.9, "e_lim")
+    der["e_lim"] = Derivation("e_lim", e_lim, "P99.9 of the measured effort over static-hold frames", 99.9,
+                              effort.size)
+    squeeze = (closing_stop_strokes(rec, f_stop) - rec.gripper[:, 0])[static]
+    squeeze = squeeze[np.isfinite(squeeze)]
+    samples["static_squeeze"] = squeeze
+    out: dict[str, float | None] = {"e_lim": e_lim if e_lim > 0 else None}
+    if squeeze.size:
+        sq = percentile(squeeze, 99.9, "squeeze_lim")
+        der["squeeze_lim"] = Derivation("squeeze_lim", sq, "P99.9 of (stroke at the closing stop - measured "
+                                        "stroke) over static-hold frames", 99.9, squeeze.size)
+        out["squeeze_lim"] = sq if sq > 0 else None
+    else:
+        der["squeeze_lim"] = Derivation("squeeze_lim", math.nan, "not derived: no closing stop before the static "
+                                        "hold", derived=False)
+    return out

@@ -173,8 +173,12 @@ class ReflexController:
         measured_position: float,
         grasp: bool = True,
         nominal_effort: float | None = None,
+        measured_effort: float | None = None,
     ) -> ReflexCommand:
-        """One control cycle. ``grasp=False`` returns to IDLE (the caller passes its own command)."""
+        """One control cycle. ``grasp=False`` returns to IDLE (the caller passes its own command).
+
+        ``measured_effort`` (the gripper's reported effort) is not used by Algorithm 1; the improved
+        controller (:mod:`tactilereflex_gym.reflex.robust`) reads it."""
         p = self.params
         fault = reading_fault(reading)
         if not grasp:

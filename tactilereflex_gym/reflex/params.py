@@ -118,6 +118,15 @@ class ReflexParams:
     f_stop: float = 1.3
     """Grasp-stop threshold on min(F_n_raw L, R) during CLOSING."""
 
+    # --- image-independent ceiling of the improved controller (reflex/robust.py; not used by A-D) ---
+    e_lim: float | None = None
+    """Effort ceiling (counts): P99.9 of the gripper's measured effort over the calibration's
+    static-hold frames, the effort twin of ``f_lim``. None: not calibrated (the robust controller
+    refuses to run without it)."""
+    squeeze_lim: float | None = None
+    """Squeeze ceiling (m): P99.9 of (stroke at the closing stop - measured stroke) over the
+    calibration's static-hold frames. None: not calibrated."""
+
     # --- controller (Sec. III-B, Algorithm 1) ---
     e_init: float = 1200.0
     e_max: float = EFFORT_MAX
@@ -210,6 +219,10 @@ class ReflexParams:
             bad(f"theta_c={self.theta_c} must be < 0 (a CoP decrease, pixels)")
         if self.f_lim <= 0 or self.f_stop <= 0:
             bad(f"f_lim={self.f_lim} and f_stop={self.f_stop} must be > 0")
+        for name in ("e_lim", "squeeze_lim"):
+            v = getattr(self, name)
+            if v is not None and (isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0):
+                bad(f"{name}={v!r} must be None (not calibrated) or a finite number > 0")
         if self.f_stop >= self.f_lim:
             bad(f"f_stop={self.f_stop} must be below f_lim={self.f_lim}")
         if not 0 <= self.e_init <= self.e_max <= EFFORT_MAX:

@@ -54,6 +54,7 @@ class EpisodeCounters:
             "n_slip": 0,
             "n_release": 0,
             "n_protect": 0,
+            "n_ceiling": 0,
             "n_slip_frames": 0,
             "n_frozen_slip": 0,
             "n_faults": 0,
@@ -81,6 +82,7 @@ class EpisodeCounters:
         k["n_slip"] += "slip" in fired
         k["n_release"] += "release" in fired
         k["n_protect"] += "protect" in fired
+        k["n_ceiling"] += "ceiling" in fired  # the improved controller's image-independent ceiling
         k["n_slip_frames"] += any(slip)
         k["n_frozen_slip"] += frozen_slip
         k["n_faults"] += faulted

@@ -50,6 +50,7 @@ from tactilereflex_gym.reflex.hold import HoldStrategy, ReflexHold
 from tactilereflex_gym.reflex.params import ReflexParams
 from tactilereflex_gym.reflex.proxies import ProxyReading, TactileProxies
 from tactilereflex_gym.reflex.record import EpisodeCounters, proxy_fields
+from tactilereflex_gym.reflex.robust import make_controller
 from tactilereflex_gym.reflex.sensing import SensingError, StaleFrames, check_frames, check_gripper_state
 
 logger = logging.getLogger(__name__)
@@ -210,7 +211,7 @@ class GraspSupervisor:
         ):
             raise ValueError(ERR_STALE_LIMIT.format(value=stale_limit))
         self.params: ReflexParams = ReflexParams.resolve(params)
-        self.controller = ReflexController(self.params, channels=channels)
+        self.controller: ReflexController = make_controller(self.params, channels)
         self.channels = channels
         self.stroke_range = _check_range("stroke_range", stroke_range)
         self.effort_range = _check_range("effort_range", effort_range)
@@ -329,7 +330,7 @@ class GraspSupervisor:
             sent, state = self._fail_safe(policy)
         else:
             assert reading is not None
-            sent, state, cmd = self._cycle(reading, measured[0], policy)
+            sent, state, cmd = self._cycle(reading, measured, policy)
             if cmd is not None and cmd.fault:
                 faults.append(FAULT_REFLEX)
         bounded = self._bounded(sent)
@@ -340,7 +341,7 @@ class GraspSupervisor:
         return self._report(policy, bounded, state, reading, cmd, measured, tuple(faults))
 
     def _cycle(
-        self, reading: ProxyReading, meas_p: float, policy: tuple[float, float]
+        self, reading: ProxyReading, measured: tuple[float, float], policy: tuple[float, float]
     ) -> tuple[tuple[float, float], SupervisorState, ReflexCommand | None]:
         """A cycle on valid sensing: the hold strategy's frozen command, else intent decoding + Algorithm 1."""
         frozen = self.hold.frozen_command()
@@ -349,14 +350,15 @@ class GraspSupervisor:
                 self._leave_grasp()
                 return policy, SupervisorState.IDLE, None
             return frozen, SupervisorState.FROZEN, None
-        sent, state, cmd = self._reflex_cycle(reading, meas_p, policy)
+        sent, state, cmd = self._reflex_cycle(reading, measured, policy)
         self.hold.observe(state, sent)
         return sent, SupervisorState(state.value), cmd
 
     def _reflex_cycle(
-        self, reading: ProxyReading, meas_p: float, policy: tuple[float, float]
+        self, reading: ProxyReading, measured: tuple[float, float], policy: tuple[float, float]
     ) -> tuple[tuple[float, float], ReflexState, ReflexCommand | None]:
         p_cmd, e_cmd = policy
+        meas_p, meas_e = measured
         m = self.intent_margin
         c = self.controller
         if c.state is ReflexState.IDLE:
@@ -366,13 +368,13 @@ class GraspSupervisor:
             if not close:
                 return policy, ReflexState.IDLE, None
             self._e_nominal = min(e_cmd, self.params.e_max)
-            cmd = c.step(reading, meas_p, grasp=True, nominal_effort=self._e_nominal)
+            cmd = c.step(reading, meas_p, grasp=True, nominal_effort=self._e_nominal, measured_effort=meas_e)
         else:
             open_ref = c.p_hold if c.state is ReflexState.HOLDING and c.p_hold is not None else meas_p
             if self._open_intent(policy, open_ref):
                 self._leave_grasp()
                 return policy, ReflexState.IDLE, None
-            cmd = c.step(reading, meas_p, grasp=True)
+            cmd = c.step(reading, meas_p, grasp=True, measured_effort=meas_e)
         position = float(cmd.position)
         if cmd.state is ReflexState.CLOSING and position <= p_cmd:
             # the policy's stroke is the closing limit: the reflex never closes further than asked.
