@@ -64,6 +64,8 @@ def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     p.add_argument("--torch-threads", type=int, default=1)
     p.add_argument("--no-progress", action="store_true")
     p.add_argument("--no-tensorboard", action="store_true")
+    p.add_argument("--cost-penalty", type=float, default=0.0,
+                   help="train on reward - PENALTY * info['cost'] (the reflex wrapper's safety cost, docs/wrapper.md); 0: off")
     p.add_argument("--out", default="runs/pour")
     return p
 
@@ -132,6 +134,12 @@ def _make_model(args: argparse.Namespace, venv, tb: str | None):
     )
 
 
+def _cost_penalised(env_fn, penalty: float):
+    from tactilereflex_gym.wrappers import CostPenaltyWrapper
+
+    return CostPenaltyWrapper(env_fn(), penalty)
+
+
 def train(args: argparse.Namespace) -> dict[str, Any]:
     """Train, evaluate and save; returns the summary also written to ``out/summary.json``."""
     import torch
@@ -153,6 +161,8 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
     probe.close()
 
     env_fn = functools.partial(make_learning_env, cfg, demo)
+    if getattr(args, "cost_penalty", 0.0):
+        env_fn = functools.partial(_cost_penalised, env_fn, float(args.cost_penalty))
     vec_cls = SubprocVecEnv if (args.vec == "subproc" and args.n_envs > 1) else DummyVecEnv
     monitor_kwargs = {"info_keywords": ("is_success",)}
     venv = make_vec_env(env_fn, n_envs=args.n_envs, seed=args.seed, vec_env_cls=vec_cls, monitor_kwargs=monitor_kwargs)
@@ -197,6 +207,7 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
         "config": cfg.to_dict(),
         "algo": args.algo,
         "seed": args.seed,
+        "cost_penalty": float(getattr(args, "cost_penalty", 0.0)),
         "total_timesteps": int(model.num_timesteps),
         "wall_s": wall,
         "max_minutes": args.max_minutes,

@@ -56,25 +56,30 @@ def test_ceiling_needs_a_calibrated_ceiling():
     plain = ReflexParams.preset("soft")
     with pytest.raises(ValueError) as info:
         make_controller(plain, "R")
-    assert str(info.value) == robust.ERR_NOT_CALIBRATED.format(name="R", missing="e_lim, squeeze_lim")
+    assert str(info.value) == robust.ERR_NOT_CALIBRATED.format(name="R", missing="squeeze_lim")
+    with pytest.raises(ValueError) as info:
+        make_controller(plain.replace(squeeze_lim=0.002), "Re")
+    assert str(info.value) == robust.ERR_NOT_CALIBRATED.format(name="Re", missing="e_lim")
     assert isinstance(make_controller(plain, "Ra"), RobustReflexController)  # arbitration needs no ceiling
     with pytest.raises(ValueError):
         ReflexParams.preset("soft").replace(e_lim=-1.0)
 
 
-def test_persistent_shear_walks_d_to_e_max_but_r_stops_at_e_lim():
+def test_persistent_shear_walks_d_to_e_max_but_the_ceilings_bound_the_grip():
     # the jitter failure: raw S_y above theta_s on every frame, F_n under F_lim (an off-centre contact)
     shear = reading(sensor(sy=2 * P.theta_s, fn=0.5 * P.f_lim))
-    d, r = holding("D"), holding("R")
+    d, r, e = holding("D"), holding("R"), holding("Re")
     for _ in range(40):
         cd = d.step(shear, P_HOLD)
         cr = r.step(shear, P_HOLD, measured_effort=r.effort)
-    assert cd.effort == P.e_max
-    assert cr.effort == P.e_lim and "slip" in cr.fired
-    assert cr.position >= P_HOLD - P.squeeze_lim - 1e-12
+        ce = e.step(shear, P_HOLD, measured_effort=e.effort)
+    assert cd.effort == P.e_max and cd.position == pytest.approx(P_HOLD - P.dp_max)  # the whole tightening budget
+    # R: the stroke is never commanded deeper than the calibrated squeeze (the wall's stiffness bounds the force)
+    assert "slip" in cr.fired and cr.position == pytest.approx(P_HOLD - P.squeeze_lim)
+    assert ce.effort == P.e_lim  # Re: the effort itself is capped
 
 
-def _raised(name="R", steps=3):
+def _raised(name="Re", steps=3):
     c = holding(name)
     for _ in range(steps):  # anti-slip takes the effort to e_init + 3 de_slip (still under e_lim)
         c.step(reading(sensor(sy=2 * P.theta_s)), P_HOLD, measured_effort=c.effort)
@@ -88,18 +93,12 @@ def test_ceiling_backs_off_when_the_gripper_reports_more_than_the_static_hold():
     cmd = r.step(quiet, P_HOLD, measured_effort=P.e_max)  # EMA 0.7 * 1443 + 0.3 * 5000 > e_lim
     # right after a raise, arbitration takes that raise back (de_slip)
     assert cmd.fired == (robust.FIRED_CEILING,) and cmd.effort == P.e_init + 2 * P.de_slip
-    r = _raised()
-    cmd = r.step(quiet, P_HOLD - 1.5 * P.squeeze_lim, measured_effort=r.effort)  # the wall creeps in
-    # right after a raise, arbitration takes that raise back (de_slip)
-    assert cmd.fired == (robust.FIRED_CEILING,) and cmd.effort == P.e_init + 2 * P.de_slip
-    d = _raised("D")
-    assert d.step(quiet, P_HOLD - 1.5 * P.squeeze_lim, measured_effort=P.e_max).fired == ()
-    a = _raised("Ra")  # the arbitration part alone has no ceiling
-    assert a.step(quiet, P_HOLD, measured_effort=P.e_max).fired == ()
+    for name in ("D", "R", "Rsa", "Ra"):  # no effort ceiling in these
+        assert _raised(name).step(quiet, P_HOLD, measured_effort=P.e_max).fired == ()
 
 
 def test_a_nominal_effort_above_the_ceiling_is_refused_from_closing_on():
-    r = make_controller(P, "R")
+    r = make_controller(P, "Re")
     cmd = r.step(reading(sensor(fn=0.0, support=0), sensor(fn=0.0, support=0)), 0.06, nominal_effort=4500.0)
     assert cmd.state is ReflexState.CLOSING and cmd.effort == P.e_lim
     d = make_controller(P, "D")

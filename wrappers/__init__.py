@@ -3,9 +3,11 @@
 from tactilereflex_gym.wrappers.frozen_effort import FrozenEffortWrapper
 from tactilereflex_gym.wrappers.plotting import plot_reflex_timeseries
 from tactilereflex_gym.wrappers.reflex_wrapper import TactileReflexWrapper
+from tactilereflex_gym.wrappers.safety_cost import CostPenaltyWrapper
 from tactilereflex_gym.wrappers.telemetry import TelemetryRecorder, read_telemetry
 
 __all__ = [
+    "CostPenaltyWrapper",
     "FrozenEffortWrapper",
     "TactileReflexWrapper",
     "TelemetryRecorder",

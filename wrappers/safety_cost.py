@@ -31,6 +31,7 @@ import math
 from collections.abc import Mapping
 from typing import Any
 
+import gymnasium
 import numpy as np
 
 COST_TERMS = ("force", "slip", "contact")
@@ -89,3 +90,27 @@ def add_safety_info(info: dict[str, Any], record: Mapping[str, Any], yield_force
     info["cost_source"] = source
     info["correction"] = correction(record)
     return info
+
+
+ERR_PENALTY = "cost penalty={value!r} must be a finite number >= 0 (reward units per unit of cost)"
+
+
+class CostPenaltyWrapper(gymnasium.Wrapper):
+    """Cost-penalised reward for unconstrained RL: ``reward - penalty * info["cost"]``.
+
+    Put it outside a :class:`~tactilereflex_gym.wrappers.TactileReflexWrapper` (which writes
+    ``info["cost"]``); the unpenalised reward stays in ``info["reward_unpenalised"]``. A Lagrangian
+    method would adapt ``penalty``; a fixed one is the simplest constrained-RL baseline.
+    """
+
+    def __init__(self, env: gymnasium.Env, penalty: float) -> None:
+        if isinstance(penalty, bool) or not isinstance(penalty, (int, float)) or not math.isfinite(penalty) or penalty < 0:
+            raise ValueError(ERR_PENALTY.format(value=penalty))
+        super().__init__(env)
+        self.penalty = float(penalty)
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        info = dict(info)
+        info["reward_unpenalised"] = float(reward)
+        return obs, float(reward) - self.penalty * float(info.get("cost", 0.0)), terminated, truncated, info

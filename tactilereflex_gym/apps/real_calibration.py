@@ -103,7 +103,12 @@ class _Session:
         return left.copy(), right.copy()
 
     def step(self, event: str, slip: bool = False):
-        return self.rec.add(*self.frames(), event, slip, self.episode)
+        left, right = self.frames()
+        try:  # the gripper state gives squeeze_lim / e_lim; a recording without it just lacks them
+            grip = self.env.gripper_state()
+        except Exception:  # noqa: BLE001 - the watchdog, not the recorder, acts on a dead link
+            grip = None
+        return self.rec.add(left, right, event, slip, self.episode, gripper=grip)
 
     def run(self, seconds: float, event: str, label: str, slip_until: float = 0.0) -> None:
         t0 = time.monotonic()

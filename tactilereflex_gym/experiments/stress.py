@@ -45,7 +45,7 @@ from tactilereflex_gym.experiments.trial import (
     wrap_env,
 )
 from tactilereflex_gym.reflex.params import ReflexParams
-from tactilereflex_gym.reflex.robust import CONTROLLER_NAMES, uncalibrated_ceiling
+from tactilereflex_gym.reflex.robust import CONTROLLER_NAMES, ROBUST_VARIANTS, uncalibrated_ceiling
 
 logger = logging.getLogger(__name__)
 
@@ -89,13 +89,22 @@ class ArmJitter:
         return out
 
 
+HOLD_STATES = ("HOLDING", "FROZEN")
+
+
 def _perturbed(policy, cond: StressCondition, hz: float, seed: int, low: np.ndarray, high: np.ndarray):
+    """``policy`` with the condition's wrist roll, and its arm jitter from the first held step on: the
+    stress is on the layer holding the cup (a jittered approach mostly misses the cup, which tests
+    the policy, not the reflex; the off-centre condition covers the grasp it leaves)."""
     jitter = ArmJitter(cond.jitter_rad, cond.jitter_tau_s, hz, seed) if cond.jitter_rad > 0 else None
+    held = {"on": False}
 
     def act(obs, info):
         a = np.array(policy(obs, info), dtype=np.float32, copy=True)
         a[5] += cond.wrist_roll_rad
-        if jitter is not None:
+        reflex = info.get("reflex") if isinstance(info, Mapping) else None
+        held["on"] = held["on"] or (isinstance(reflex, Mapping) and reflex.get("state") in HOLD_STATES)
+        if jitter is not None and held["on"]:
             a = jitter(a)
         return np.clip(a, low, high)
 
@@ -198,7 +207,7 @@ def calibrated_params(cup: str, out: Path, params_path: str | Path | None, contr
                       progress: bool) -> Path:
     """The params file for ``cup``: ``params_path`` (checked for the ceiling the controllers need), or
     a fresh Phase 1 calibration at the suite's resolution in ``out/calibration_<cup>``."""
-    needs_ceiling = [c for c in controllers if c in ("R", "Rc")]
+    needs_ceiling = [c for c in controllers if c in ROBUST_VARIANTS and set(ROBUST_VARIANTS[c]) & {"effort", "squeeze"}]
     if params_path is not None:
         path = Path(params_path)
         params = ReflexParams.load(path)

@@ -26,7 +26,8 @@ class StressCondition:
     speed: float = 1.0
     """Replay speed of the demonstration (1 = as recorded)."""
     jitter_rad: float = 0.0
-    """Stationary std of Ornstein-Uhlenbeck noise on the six joint targets (rad)."""
+    """Stationary std of Ornstein-Uhlenbeck noise on the six joint targets (rad), from the first
+    step the reflex holds the cup on."""
     jitter_tau_s: float = 0.5
     """Correlation time of that noise (s): the demonstrations' DART noise (docs/learning.md)."""
     grasp_offset_m: tuple[float, float, float] = (0.0, 0.0, 0.0)

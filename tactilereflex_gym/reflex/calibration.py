@@ -666,9 +666,7 @@ def closing_stop_strokes(rec: CalibrationRecording, f_stop: float) -> np.ndarray
 def _grip_ceilings(rec: CalibrationRecording, static: np.ndarray, f_stop: float,
                    der: dict[str, Derivation], samples: dict[str, np.ndarray]) -> dict[str, float | None]:
     """e_lim and squeeze_lim from the static hold's measured gripper state (None without one)."""
-    if rec.gripper is None:
-        for name in ("e_lim", "squeeze_lim"):
-            der[name] = Derivation(name, math.nan, "not derived: the recording has no gripper state", derived=False)
+    if rec.gripper is None:  # no entry: the ceiling is simply not calibrated (params None)
         return {}
     effort = np.abs(rec.gripper[static, 1])
     samples["static_effort"] = effort
@@ -684,7 +682,4 @@ def _grip_ceilings(rec: CalibrationRecording, static: np.ndarray, f_stop: float,
         der["squeeze_lim"] = Derivation("squeeze_lim", sq, "P99.9 of (stroke at the closing stop - measured "
                                         "stroke) over static-hold frames", 99.9, squeeze.size)
         out["squeeze_lim"] = sq if sq > 0 else None
-    else:
-        der["squeeze_lim"] = Derivation("squeeze_lim", math.nan, "not derived: no closing stop before the static "
-                                        "hold", derived=False)
     return out

@@ -1,29 +1,32 @@
-"""The improved controller ("R"): Algorithm 1 plus an image-independent grip ceiling and R1/R2 arbitration.
+"""The improved controller ("R"): Algorithm 1 plus an image-independent squeeze ceiling.
 
 Configs A-D (:class:`~tactilereflex_gym.reflex.controller.ReflexController`) stay exactly the paper's
-Algorithm 1 and the default. ``"R"`` adds, selectable by name beside them (docs/robust.md holds the
-ablation on the stress suite):
+Algorithm 1 and the default. The improved controller is selected by name beside them
+(``channels="R"`` in the wrapper and supervisor); its parts, and the ablation names that run them
+alone (docs/robust.md holds the ablation on the stress suite):
 
-* ``ceiling``: force protection that does not depend on the image. F_n is only as good as the
-  contact the policy makes (an off-centre or tilted grasp reads a fraction of a centred one's F_n
-  at the same force), and an arm that shakes the cup shears the gel as a slip would, so anti-slip
-  walks the effort to e_max while F_n stays under F_lim. The gripper's own report bounds it:
-  the commanded effort never exceeds ``e_lim`` and the stroke is never commanded deeper than
-  ``squeeze_lim`` below the closing stop (p_hold); when the (EMA-smoothed) measured effort or the
-  measured squeeze goes beyond them (the wall creeps, an external load squeezes) the effort is
-  lowered as force-protect would. Both limits are the calibration's static hold, like F_lim:
-  P99.9 of the measured effort and of the squeeze over the static-hold frames
-  (:func:`tactilereflex_gym.reflex.calibration.calibrate_thresholds`); none is typed in.
-* ``arbitration``: force-protect right after an anti-slip raise takes back that raise
-  (``de_slip``) instead of ``de_prot``, so the alternation slip, protect, slip, ... holds a plateau
-  at the highest effort F_n allows rather than walking down by ``de_prot - de_slip`` per pair (the
-  saw-tooth). Both guarantees stay: F_n over F_lim always lowers the effort, slip without it
-  always raises it; a protect cycle without a preceding raise, or with slip in the same cycle, is
-  Algorithm 1's.
+* ``squeeze`` (``R``; with arbitration: ``Rsa``): the stroke is never commanded deeper than ``squeeze_lim``
+  below the closing stop (p_hold). F_n is only as good as the contact the policy makes (an
+  off-centre or tilted grasp reads a fraction of a centred one's F_n at the same force), and an arm
+  that shakes the cup shears the gel as a slip would, so anti-slip walks the effort to e_max while
+  F_n stays under F_lim and force-protect never takes it back. The Piper's gripper is a position
+  servo with an effort limit: bounding the commanded squeeze bounds the force through the cup
+  wall's own stiffness, whatever the image reads. ``squeeze_lim`` is the calibration's static
+  hold, like F_lim: P99.9 of (stroke at the closing stop - measured stroke) over its static-hold
+  frames (:func:`tactilereflex_gym.reflex.calibration.calibrate_thresholds`); nothing is typed in.
+* ``effort`` (ablation ``Re``): the commanded effort never exceeds ``e_lim`` (P99.9 of the measured
+  effort over the static hold) and an EMA of the measured effort above it lowers the effort as
+  force-protect would. Evaluated and not kept: the static hold's effort is below what heavier
+  pours and off-centre grasps need (docs/robust.md).
+* ``arbitration`` (in ``Rsa`` and ``Re``; alone: ``Ra``): force-protect right after an anti-slip raise takes
+  back that raise (``de_slip``) instead of ``de_prot``, so the alternation slip, protect, slip, ...
+  holds a plateau at the highest effort F_n allows instead of walking down by ``de_prot - de_slip``
+  per pair. Both guarantees stay (F_n over F_lim always lowers the effort, slip without it always
+  raises it); a protect without a preceding raise, or with slip in the same cycle, is Algorithm 1's.
 
-Inputs beyond Algorithm 1's: the measured effort (and the measured stroke it already has), both in
-``gripper_state()`` of every env, the real Piper's included, with the supervisor's fail-safe when
-missing or garbage.
+Inputs beyond Algorithm 1's: the measured stroke (Algorithm 1 already takes it for p_hold) and,
+for ``effort``, the measured effort; both are ``gripper_state()`` of every env, the real Piper's
+CAN feedback included, under the supervisor's fail-safe when missing, stale or garbage.
 """
 
 from __future__ import annotations
@@ -40,16 +43,17 @@ from tactilereflex_gym.reflex.controller import (
 from tactilereflex_gym.reflex.params import ReflexParams
 from tactilereflex_gym.reflex.proxies import ProxyReading
 
-COMPONENTS = ("ceiling", "arbitration")
+COMPONENTS = ("effort", "squeeze", "arbitration")
 """What the improved controller adds to Algorithm 1 (module docstring)."""
 
 ROBUST_VARIANTS: dict[str, tuple[str, ...]] = {
-    "R": ("ceiling", "arbitration"),
-    "Rc": ("ceiling",),
+    "R": ("squeeze",),
+    "Rsa": ("squeeze", "arbitration"),
+    "Re": ("effort", "arbitration"),
     "Ra": ("arbitration",),
 }
-"""Improved-controller names beside configs A-D: ``R`` (kept), and its ablation parts ``Rc``
-(ceiling only) and ``Ra`` (arbitration only). All run the full channel set D."""
+"""Improved-controller names beside configs A-D: ``R`` (what was kept) and the ablation's variants
+(module docstring). All run the full channel set D."""
 
 CONTROLLER_NAMES = (*CHANNEL_SETS, *ROBUST_VARIANTS)
 """Every name the supervisor / wrapper accept as ``channels``."""
@@ -79,7 +83,8 @@ class RobustReflexController(ReflexController):
         if bad:
             raise ValueError(ERR_COMPONENTS.format(bad=bad, choices=COMPONENTS))
         params = params if params is not None else ReflexParams()
-        missing = uncalibrated_ceiling(params) if "ceiling" in components else []
+        need = [n for c, n in (("effort", "e_lim"), ("squeeze", "squeeze_lim")) if c in components]
+        missing = [n for n in uncalibrated_ceiling(params) if n in need]
         if missing:
             raise ValueError(ERR_NOT_CALIBRATED.format(name=name, missing=", ".join(missing)))
         self.components = tuple(components)
@@ -102,15 +107,16 @@ class RobustReflexController(ReflexController):
     def _grip_over_ceiling(self) -> bool:
         """The gripper's report says the grip is beyond the calibrated static hold."""
         p = self.params
-        e = self._measured_effort
-        if e is not None and math.isfinite(e):
-            self._effort_ema = e if self._effort_ema is None else (1 - p.alpha) * self._effort_ema + p.alpha * e
-        over = self._effort_ema is not None and self._effort_ema > p.e_lim
-        squeeze = self.p_hold - self._measured_position if math.isfinite(self._measured_position) else math.nan
-        return bool(over or (math.isfinite(squeeze) and squeeze > p.squeeze_lim))
+        over = False
+        if "effort" in self.components:
+            e = self._measured_effort
+            if e is not None and math.isfinite(e):
+                self._effort_ema = e if self._effort_ema is None else (1 - p.alpha) * self._effort_ema + p.alpha * e
+            over = self._effort_ema is not None and self._effort_ema > p.e_lim
+        return bool(over)
 
     def _closing(self, reading: ProxyReading | None, measured_position: float, fault: str | None) -> ReflexCommand:
-        if "ceiling" in self.components and self.e_floor > self.params.e_lim:
+        if "effort" in self.components and self.e_floor > self.params.e_lim:
             # a policy's nominal effort above the ceiling is refused from the first closing cycle
             self.e_floor = self.params.e_lim
             self.effort = min(self.effort, self.params.e_lim)
@@ -122,7 +128,7 @@ class RobustReflexController(ReflexController):
         if fault is not None:
             return self._cmd(reading=reading, fault=fault)
         assert reading is not None
-        ceiling = "ceiling" in self.components
+        clamp_effort, clamp_squeeze = "effort" in self.components, "squeeze" in self.components
         cy = reading.cop_y_mean
         dcy = None
         if cy is not None:
@@ -134,7 +140,7 @@ class RobustReflexController(ReflexController):
         slip = slip_flags(reading, p.theta_s)
         e, pos = self.effort, self.position
         floor = min(self.e_floor, e)
-        e_top = min(p.e_max, p.e_lim) if ceiling else p.e_max
+        e_top = min(p.e_max, p.e_lim) if clamp_effort else p.e_max
         fired: list[str] = []
         raised = False
         if slip[0] or slip[1]:
@@ -150,7 +156,7 @@ class RobustReflexController(ReflexController):
             self.cop_ref = (1 - p.alpha_rel) * self.cop_ref + p.alpha_rel * cy
             fired.append("release")
         protect = reading.fn_ema_max > p.f_lim
-        over = ceiling and self._grip_over_ceiling()
+        over = clamp_effort and self._grip_over_ceiling()
         if protect or over:
             floor = min(floor, p.e_init)
             # after a raise the conflict is settled by taking that raise back, not by more (saw-tooth)
@@ -158,8 +164,10 @@ class RobustReflexController(ReflexController):
             e = max(e - (p.de_slip if undo else p.de_prot), floor)
             pos = min(pos + p.dp_prot, self.p_hold)
             fired.append("protect" if protect else FIRED_CEILING)
-        if ceiling:
+        if clamp_effort:
             e = min(e, p.e_lim)
+        if clamp_squeeze:
+            # the stroke bounds the force through the wall's own stiffness, whatever the image reads
             pos = max(pos, self.p_hold - p.squeeze_lim)
         self._raised = raised
         self.effort = min(max(e, floor), p.e_max)
