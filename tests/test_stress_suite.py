@@ -126,11 +126,30 @@ def test_one_paired_stress_trial_per_controller(tmp_path):
     # a calibration with the ceiling (the values calibrate_thresholds gives this simulator at 160x120)
     shipped = ReflexParams.load(resources.files("tactilereflex_gym") / "data" / "calibrated_soft_160x120.json")
     path = shipped.replace(e_lim=2500.0, squeeze_lim=0.0023).save(tmp_path / "params.json")
-    rows = {}
+    rows, deepest = {}, {}
     for ctl in ("D", "R"):
         spec = TrialSpec("stress", "tilted", "soft", 0, 7, str(path), volume_ml=45.0, options={"controller": ctl})
         r = run_stress_trial(spec)
         rows[ctl] = r.metrics
         assert r.series["cost"].shape == r.series["t"].shape and np.isfinite(r.series["cost"]).all()
-    assert rows["R"]["effort_max"] <= 2500.0 < rows["D"]["effort_max"]
-    assert rows["R"]["permanent_set_mm"] <= rows["D"]["permanent_set_mm"]
+        hold = r.series["state"] == 2  # HOLDING
+        deepest[ctl] = float(np.nanmax(r.series["p_hold"][hold] - r.series["position"][hold]))
+    # the tilted grasp under-reads F_n: anti-slip tightens; R stops at the calibrated squeeze, D goes on
+    assert deepest["R"] <= 0.0023 + 1e-9 < deepest["D"]
+    assert rows["R"]["permanent_set_mm"] < rows["D"]["permanent_set_mm"]
+
+
+def test_merge_joins_runs_and_refuses_a_condition_twice(tmp_path):
+    from tactilereflex_gym.experiments import report
+    from tactilereflex_gym.experiments.stress import ERR_MERGE_TWICE, merge_stress_runs
+
+    rows = _rows()
+    for cond in ("pour45", "jitter0.025"):
+        (tmp_path / cond).mkdir()
+        report.write_csv([r for r in rows if r["condition"] == cond], tmp_path / cond / "trials.csv")
+    res = merge_stress_runs([tmp_path / "pour45", tmp_path / "jitter0.025"], tmp_path / "all")
+    assert "D damaged 6, R 0 of 8 paired trials" in res.table
+    assert res.files["figure"].is_file() and len(report.read_csv(res.files["csv"])) == len(rows)
+    with pytest.raises(ValueError) as exc:
+        merge_stress_runs([tmp_path / "pour45", tmp_path / "pour45"], tmp_path / "bad")
+    assert str(exc.value) == ERR_MERGE_TWICE.format(condition="pour45", a=tmp_path / "pour45", b=tmp_path / "pour45")

@@ -30,14 +30,25 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--params-hard", default=None, help="hard-cup params.json (default: calibrate)")
     p.add_argument("--ppo", default=None, help="PPO policy bundle (SB3Policy folder or .zip) for condition ppo")
     p.add_argument("--bc", default=None, help="BC policy bundle folder for condition bc")
+    p.add_argument("--merge", nargs="+", metavar="RUN", default=None,
+                   help="write one table and figure into --out from finished runs (their trials.csv) instead of running")
     p.add_argument("--no-progress", action="store_true")
     p.set_defaults(func=run)
     return p
 
 
 def run(args: argparse.Namespace) -> int:
-    from tactilereflex_gym.experiments.stress import run_stress
+    from tactilereflex_gym.experiments.stress import merge_stress_runs, run_stress
     from tactilereflex_gym.experiments.stress_conditions import CONDITIONS
+
+    if args.merge:
+        try:
+            res = merge_stress_runs(args.merge, args.out)
+        except (FileNotFoundError, ValueError) as exc:
+            print(f"tactilereflex stress: error: {exc}", file=sys.stderr)
+            return 2
+        print(res.files["table"].read_text())
+        return 0
 
     bundles = {"ppo": args.ppo, "bc": args.bc}
     conditions = args.conditions or [c.name for c in CONDITIONS if not c.needs_bundle or bundles.get(c.policy)]

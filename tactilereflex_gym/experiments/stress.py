@@ -63,6 +63,7 @@ ERR_BUNDLE = (
     "condition {name!r} needs a {kind} policy bundle: pass --{kind} PATH (made by the command in "
     "docs/experiments.md, 'Stress suite'), or leave the condition out with --conditions"
 )
+ERR_MERGE_TWICE = "condition {condition!r} is in both {a} and {b}: merge each condition once"
 ERR_PARAMS_CEILING = (
     "{path} has no calibrated grip ceiling ({missing}), which controller(s) {ctl} need: pass a params.json "
     "made by this version's `tactilereflex calibrate`, or leave --params out to calibrate here"
@@ -292,6 +293,33 @@ def run_stress(
          "conditions": [c.name for c in conds], "params": {k: str(v) for k, v in ppaths.items()},
          "bundles": bundles, "wall_s": wall}, indent=2))
     return common.ExperimentResult(out=outp, results=results, table=table, files=files, wall_s=wall)
+
+
+def merge_stress_runs(folders: Sequence[str | Path], out: str | Path) -> common.ExperimentResult:
+    """One table and figure from several finished runs (their ``trials.csv``), e.g. a suite run one
+    condition at a time: rows keep their folder's paired seeds; a condition in two folders is refused."""
+    rows: list[dict[str, Any]] = []
+    seen: dict[str, Path] = {}
+    controllers: list[str] = []
+    for folder in map(Path, folders):
+        part = report.read_csv(folder / "trials.csv")
+        for cond in {r["condition"] for r in part}:
+            if cond in seen:
+                raise ValueError(ERR_MERGE_TWICE.format(condition=cond, a=seen[cond], b=folder))
+            seen[cond] = folder
+        controllers += [c for c in dict.fromkeys(r["controller"] for r in part) if c not in controllers]
+        rows += part
+    conditions = [c for c in CONDITION_NAMES if c in seen]
+    outp = common.ensure_out_dir(out)
+    table = stress_report.stress_table(rows, controllers, conditions)
+    header = ("Merged from " + ", ".join(f"`{common.display_path(f)}`" for f in dict.fromkeys(seen.values()))
+              + f": {len(rows)} trials.\n\n")
+    files = {
+        "csv": report.write_csv(rows, outp / "trials.csv"),
+        "table": report.write_markdown(header + table, outp / "table.md", title="Stress suite"),
+        "figure": stress_report.summary_figure(rows, controllers, conditions, outp / "stress_summary.png"),
+    }
+    return common.ExperimentResult(out=outp, results=[], table=table, files=files)
 
 
 def _series_rows(series: Mapping[str, np.ndarray]) -> list[dict[str, float]]:
