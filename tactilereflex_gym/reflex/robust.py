@@ -176,7 +176,8 @@ class RobustReflexController(ReflexController):
 
 
 def make_controller(params: ReflexParams, channels: str | tuple[str, ...] = "D") -> ReflexController:
-    """The controller a name selects: A-D (or a channel tuple) -> Algorithm 1; ``R``/``Rc``/``Ra`` -> improved."""
+    """The controller a name selects: A-D (or a channel tuple) -> Algorithm 1; a name of
+    :data:`ROBUST_VARIANTS` (``R``, ``Rsa``, ``Re``, ``Ra``) -> the improved controller."""
     if isinstance(channels, str) and channels in ROBUST_VARIANTS:
         return RobustReflexController(params, ROBUST_VARIANTS[channels], name=channels)
     if isinstance(channels, str) and channels not in CHANNEL_SETS:
