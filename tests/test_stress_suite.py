@@ -90,7 +90,7 @@ def _rows():
     for cond in ("pour45", "jitter0.025"):
         for ctl, damaged in (("D", [1, 1, 0, 1]), ("R", [0, 0, 0, 0])):
             for i, dmg in enumerate(damaged):
-                rows.append({"condition": cond, "controller": ctl, "trial": i, "success": not dmg, "deformed": dmg,
+                rows.append({"condition": cond, "controller": ctl, "trial": i, "seed": i, "success": not dmg, "deformed": dmg,
                              "dropped": 0, "damaged": dmg, "drift_max_deg": 2.0, "effort_max": 3000.0,
                              "n_slip": 3, "n_protect": 1, "n_release": 1, "n_ceiling": 0, "cost_sum": 4.0})
     return rows
@@ -152,4 +152,11 @@ def test_merge_joins_runs_and_refuses_a_condition_twice(tmp_path):
     assert res.files["figure"].is_file() and len(report.read_csv(res.files["csv"])) == len(rows)
     with pytest.raises(ValueError) as exc:
         merge_stress_runs([tmp_path / "pour45", tmp_path / "pour45"], tmp_path / "bad")
-    assert str(exc.value) == ERR_MERGE_TWICE.format(condition="pour45", a=tmp_path / "pour45", b=tmp_path / "pour45")
+    assert str(exc.value) == ERR_MERGE_TWICE.format(condition="pour45", seed=0, a=tmp_path / "pour45",
+                                                    b=tmp_path / "pour45")
+    # the same condition from a run with other seeds extends it; pairs stay within each run
+    again = [dict(r, seed=100 + int(r["trial"])) for r in rows if r["condition"] == "pour45"]
+    (tmp_path / "again").mkdir()
+    report.write_csv(again, tmp_path / "again" / "trials.csv")
+    res = merge_stress_runs([tmp_path / "pour45", tmp_path / "again"], tmp_path / "more")
+    assert "| pour45 | D | 2/8 [" in res.table and "D damaged 6, R 0 of 8 paired trials" in res.table

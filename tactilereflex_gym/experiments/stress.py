@@ -63,7 +63,7 @@ ERR_BUNDLE = (
     "condition {name!r} needs a {kind} policy bundle: pass --{kind} PATH (made by the command in "
     "docs/experiments.md, 'Stress suite'), or leave the condition out with --conditions"
 )
-ERR_MERGE_TWICE = "condition {condition!r} is in both {a} and {b}: merge each condition once"
+ERR_MERGE_TWICE = "condition {condition!r} with seed {seed} is in both {a} and {b}: merge each trial once"
 ERR_PARAMS_CEILING = (
     "{path} has no calibrated grip ceiling ({missing}), which controller(s) {ctl} need: pass a params.json "
     "made by this version's `tactilereflex calibrate`, or leave --params out to calibrate here"
@@ -297,19 +297,27 @@ def run_stress(
 
 def merge_stress_runs(folders: Sequence[str | Path], out: str | Path) -> common.ExperimentResult:
     """One table and figure from several finished runs (their ``trials.csv``), e.g. a suite run one
-    condition at a time: rows keep their folder's paired seeds; a condition in two folders is refused."""
+    condition at a time, or again with another ``--seed``. Pairing stays within each run (both
+    controllers met the same seeds there); a condition met with the same seed twice is refused."""
     rows: list[dict[str, Any]] = []
-    seen: dict[str, Path] = {}
+    seen: dict[tuple[str, str], Path] = {}
+    next_trial: dict[str, int] = {}
     controllers: list[str] = []
     for folder in map(Path, folders):
         part = report.read_csv(folder / "trials.csv")
+        for cond, seed in {(r["condition"], r["seed"]) for r in part}:
+            if (cond, seed) in seen:
+                raise ValueError(ERR_MERGE_TWICE.format(condition=cond, seed=seed, a=seen[cond, seed], b=folder))
+            seen[cond, seed] = folder
         for cond in {r["condition"] for r in part}:
-            if cond in seen:
-                raise ValueError(ERR_MERGE_TWICE.format(condition=cond, a=seen[cond], b=folder))
-            seen[cond] = folder
+            mine = [r for r in part if r["condition"] == cond]
+            base = next_trial.get(cond, 0)
+            for r in mine:  # trial numbers continue across runs, so (condition, trial) still pairs
+                r["trial"] = int(r["trial"]) + base
+            next_trial[cond] = base + max(int(r["trial"]) - base for r in mine) + 1
         controllers += [c for c in dict.fromkeys(r["controller"] for r in part) if c not in controllers]
         rows += part
-    conditions = [c for c in CONDITION_NAMES if c in seen]
+    conditions = [c for c in CONDITION_NAMES if c in {k[0] for k in seen}]
     outp = common.ensure_out_dir(out)
     table = stress_report.stress_table(rows, controllers, conditions)
     header = ("Merged from " + ", ".join(f"`{common.display_path(f)}`" for f in dict.fromkeys(seen.values()))
