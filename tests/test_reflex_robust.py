@@ -74,7 +74,7 @@ def test_persistent_shear_walks_d_to_e_max_but_the_ceilings_bound_the_grip():
         cr = r.step(shear, P_HOLD, measured_effort=r.effort)
         ce = e.step(shear, P_HOLD, measured_effort=e.effort)
     assert cd.effort == P.e_max and cd.position == pytest.approx(P_HOLD - P.dp_max)  # the whole tightening budget
-    # R: the stroke is never commanded deeper than the calibrated squeeze (the wall's stiffness bounds the force)
+    # R (and Rs): the stroke is never commanded deeper than the calibrated squeeze (the wall's stiffness bounds the force)
     assert "slip" in cr.fired and cr.position == pytest.approx(P_HOLD - P.squeeze_lim)
     assert ce.effort == P.e_lim  # Re: the effort itself is capped
 
@@ -93,7 +93,7 @@ def test_ceiling_backs_off_when_the_gripper_reports_more_than_the_static_hold():
     cmd = r.step(quiet, P_HOLD, measured_effort=P.e_max)  # EMA 0.7 * 1443 + 0.3 * 5000 > e_lim
     # right after a raise, arbitration takes that raise back (de_slip)
     assert cmd.fired == (robust.FIRED_CEILING,) and cmd.effort == P.e_init + 2 * P.de_slip
-    for name in ("D", "R", "Rsa", "Ra"):  # no effort ceiling in these
+    for name in ("D", "R", "Rs", "Rsa", "Ra"):  # no effort ceiling in these
         assert _raised(name).step(quiet, P_HOLD, measured_effort=P.e_max).fired == ()
 
 
@@ -137,3 +137,14 @@ def test_faults_hold_the_last_command_as_in_algorithm_1():
     assert cmd.fault and (cmd.effort, cmd.position) == (before.effort, before.position)
     bad = reading(sensor(valid=False))
     assert r.step(bad, P_HOLD, measured_effort=float("nan")).effort == before.effort
+
+
+def test_cofire_holds_the_effort_and_each_channel_alone_still_acts():
+    both = reading(sensor(fn=1.2 * P.f_lim, sy=2 * P.theta_s))
+    d, c = _raised("D", steps=5), _raised("R", steps=5)
+    e0 = c.effort
+    assert d.step(both, P_HOLD).effort == e0 + P.de_slip - P.de_prot  # Algorithm 1: protect wins, net down
+    cmd = c.step(both, P_HOLD, measured_effort=e0)
+    assert cmd.fired == ("slip", "protect") and cmd.effort == e0 and cmd.position == c.position
+    assert c.step(reading(sensor(fn=1.2 * P.f_lim)), P_HOLD).effort == e0 - P.de_prot  # R1 alone lowers
+    assert c.step(reading(sensor(sy=2 * P.theta_s)), P_HOLD).effort == e0 - P.de_prot + P.de_slip  # R2 alone raises

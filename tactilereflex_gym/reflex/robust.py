@@ -43,11 +43,12 @@ from tactilereflex_gym.reflex.controller import (
 from tactilereflex_gym.reflex.params import ReflexParams
 from tactilereflex_gym.reflex.proxies import ProxyReading
 
-COMPONENTS = ("effort", "squeeze", "arbitration")
+COMPONENTS = ("effort", "squeeze", "arbitration", "cofire")
 """What the improved controller adds to Algorithm 1 (module docstring)."""
 
 ROBUST_VARIANTS: dict[str, tuple[str, ...]] = {
-    "R": ("squeeze",),
+    "R": ("squeeze", "cofire"),
+    "Rs": ("squeeze",),
     "Rsa": ("squeeze", "arbitration"),
     "Re": ("effort", "arbitration"),
     "Ra": ("arbitration",),
@@ -157,7 +158,12 @@ class RobustReflexController(ReflexController):
             fired.append("release")
         protect = reading.fn_ema_max > p.f_lim
         over = clamp_effort and self._grip_over_ceiling()
-        if protect or over:
+        if protect and (slip[0] or slip[1]) and not over and "cofire" in self.components:
+            # R1 and R2 in one cycle: lowering would let a slipping cup go, raising would press on
+            # past F_lim; neither acts on the effort, and the squeeze bound caps the force
+            e, pos = self.effort, self.position
+            fired.append("protect")
+        elif protect or over:
             floor = min(floor, p.e_init)
             # after a raise the conflict is settled by taking that raise back, not by more (saw-tooth)
             undo = "arbitration" in self.components and self._raised and not raised
