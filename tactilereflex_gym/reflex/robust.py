@@ -1,11 +1,11 @@
-"""The improved controller ("R"): Algorithm 1 plus an image-independent squeeze ceiling.
+"""The improved controller ("R"): Algorithm 1 plus an image-independent squeeze ceiling and co-fire hold.
 
 Configs A-D (:class:`~tactilereflex_gym.reflex.controller.ReflexController`) stay exactly the paper's
 Algorithm 1 and the default. The improved controller is selected by name beside them
-(``channels="R"`` in the wrapper and supervisor); its parts, and the ablation names that run them
-alone (docs/robust.md holds the ablation on the stress suite):
+(``channels="R"`` in the wrapper and supervisor); its parts, and the ablation names that run other
+combinations (docs/robust.md holds the ablation on the stress suite):
 
-* ``squeeze`` (``R``; with arbitration: ``Rsa``): the stroke is never commanded deeper than ``squeeze_lim``
+* ``squeeze`` (in ``R``; alone: ``Rs``): the stroke is never commanded deeper than ``squeeze_lim``
   below the closing stop (p_hold). F_n is only as good as the contact the policy makes (an
   off-centre or tilted grasp reads a fraction of a centred one's F_n at the same force), and an arm
   that shakes the cup shears the gel as a slip would, so anti-slip walks the effort to e_max while
@@ -14,15 +14,19 @@ alone (docs/robust.md holds the ablation on the stress suite):
   wall's own stiffness, whatever the image reads. ``squeeze_lim`` is the calibration's static
   hold, like F_lim: P99.9 of (stroke at the closing stop - measured stroke) over its static-hold
   frames (:func:`tactilereflex_gym.reflex.calibration.calibrate_thresholds`); nothing is typed in.
+* ``cofire`` (in ``R``): when anti-slip (R2) and force-protect (R1) fire in the same cycle, neither
+  moves the effort or the stroke. Algorithm 1 lets R1 win (net ``de_slip - de_prot``), which at
+  90 ml walks the grip down while the cup pivots (the saw-tooth is mostly such co-fires, not an
+  alternation). With the squeeze bound carrying the no-crush guarantee physically, a co-fire is
+  no reason to let a slipping cup go; R1 alone still lowers the effort and R2 alone still raises
+  it, exactly as in Algorithm 1.
+* ``arbitration`` (ablation ``Rsa``, ``Re``, ``Ra``): force-protect right after an anti-slip raise
+  takes back that raise (``de_slip``) instead of ``de_prot`` (ends a slip / protect alternation).
+  Evaluated and not kept: the alternation is rare; the co-fire is what matters.
 * ``effort`` (ablation ``Re``): the commanded effort never exceeds ``e_lim`` (P99.9 of the measured
   effort over the static hold) and an EMA of the measured effort above it lowers the effort as
   force-protect would. Evaluated and not kept: the static hold's effort is below what heavier
-  pours and off-centre grasps need (docs/robust.md).
-* ``arbitration`` (in ``Rsa`` and ``Re``; alone: ``Ra``): force-protect right after an anti-slip raise takes
-  back that raise (``de_slip``) instead of ``de_prot``, so the alternation slip, protect, slip, ...
-  holds a plateau at the highest effort F_n allows instead of walking down by ``de_prot - de_slip``
-  per pair. Both guarantees stay (F_n over F_lim always lowers the effort, slip without it always
-  raises it); a protect without a preceding raise, or with slip in the same cycle, is Algorithm 1's.
+  pours and off-centre grasps need.
 
 Inputs beyond Algorithm 1's: the measured stroke (Algorithm 1 already takes it for p_hold) and,
 for ``effort``, the measured effort; both are ``gripper_state()`` of every env, the real Piper's
@@ -53,8 +57,8 @@ ROBUST_VARIANTS: dict[str, tuple[str, ...]] = {
     "Re": ("effort", "arbitration"),
     "Ra": ("arbitration",),
 }
-"""Improved-controller names beside configs A-D: ``R`` (what was kept) and the ablation's variants
-(module docstring). All run the full channel set D."""
+"""Improved-controller names beside configs A-D: ``R`` (what was kept: squeeze bound and co-fire hold)
+and the ablation's variants (module docstring). All run the full channel set D."""
 
 CONTROLLER_NAMES = (*CHANNEL_SETS, *ROBUST_VARIANTS)
 """Every name the supervisor / wrapper accept as ``channels``."""
