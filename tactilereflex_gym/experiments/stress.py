@@ -305,7 +305,7 @@ def merge_stress_runs(folders: Sequence[str | Path], out: str | Path) -> common.
     controllers: list[str] = []
     for folder in map(Path, folders):
         part = report.read_csv(folder / "trials.csv")
-        for cond, seed in {(r["condition"], r["seed"]) for r in part}:
+        for cond, seed in sorted({(r["condition"], r["seed"]) for r in part}):
             if (cond, seed) in seen:
                 raise ValueError(ERR_MERGE_TWICE.format(condition=cond, seed=seed, a=seen[cond, seed], b=folder))
             seen[cond, seed] = folder
