@@ -188,11 +188,8 @@ def run_stress_trial(spec: TrialSpec) -> TrialResult:
     if cond.policy == "hold":
         policy, max_steps = hold_policy(env, params), PERTURB_MAX_STEPS
     else:
-        _, n_steps = demo_policy(env.unwrapped.demo_trajectory(), hz)
-        if cond.needs_bundle:
-            policy = _learned_policy(cond, spec.options["bundle"], spec.seed)
-        else:
-            policy, _ = demo_policy(env.unwrapped.demo_trajectory(), hz)
+        replay, n_steps = demo_policy(env.unwrapped.demo_trajectory(), hz)  # the pour's length either way
+        policy = _learned_policy(cond, spec.options["bundle"], spec.seed) if cond.needs_bundle else replay
         max_steps = n_steps + int(SETTLE_S * hz)
     space = env.action_space
     policy = _perturbed(policy, cond, hz, spec.seed, space.low, space.high)
