@@ -11,7 +11,7 @@ import importlib
 import os
 import sys
 
-SUBCOMMANDS = ("demo", "calibrate", "ablation", "pour", "fidelity", "sweep", "real", "doctor", "view")
+SUBCOMMANDS = ("demo", "calibrate", "ablation", "pour", "fidelity", "stress", "sweep", "real", "doctor", "view")
 
 
 def build_parser() -> argparse.ArgumentParser:
