@@ -15,7 +15,7 @@ from tactilereflex_gym.cli.backend_options import add_backend_args, describe, re
 def add_parser(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser(
         "sweep",
-        help="multi-seed learning sweep (reflex on/off x PPO/SAC/BC) with IQM and 95 % intervals",
+        help="multi-seed learning sweep (reflex on/off x PPO/SAC/BC) with IQM and 95 %% intervals",
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
