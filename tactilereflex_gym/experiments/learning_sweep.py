@@ -233,8 +233,8 @@ def aggregate(out: str | Path, png: bool = True) -> dict[str, Path]:
         w.writeheader()
         w.writerows(rows)
     files["table"].write_text(results_table(rows))
-    if png:
-        files["curves"] = curves_figure(out, out / "curves.png")
+    if png and any((f.parent / "training_episodes.csv").is_file() for f in out.glob(f"*/{SUMMARY}")):
+        files["curves"] = curves_figure(out, out / "curves.png")  # RL runs only: BC has no training curve
     return files
 
 
