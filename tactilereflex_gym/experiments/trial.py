@@ -158,6 +158,9 @@ def run_episode(
     if not isinstance(max_steps, int) or max_steps < 1:
         raise ValueError(ERR_MAX_STEPS.format(max_steps=max_steps))
     _set_single_thread()
+    # once only deformation terminates the episode, the env reports termination and never
+    # truncation again: the trial ends at the env's time limit itself
+    episode_s = getattr(env.unwrapped, "episode_s", None)
     obs, info = env.reset(seed=int(seed))
     rec = EpisodeRecorder()
     camera = SceneCamera(env) if video is not None else None
@@ -177,6 +180,8 @@ def run_episode(
             if terminated:
                 fatal = bool(info.get("dropped")) or bool(info.get("physics_unstable"))
                 if fatal or not (run_through_deformation and info.get("deformed")):
+                    break
+                if episode_s is not None and float(info.get("time", 0.0)) >= float(episode_s) - 1e-9:
                     break
     finally:
         if camera is not None:

@@ -120,13 +120,13 @@ class SimWorld:
         self._support_home = self._support_nominal.copy()
         self._cup_qadr = int(m.jnt_qposadr[m.joint("cup_free").id])
         self._image_geoms = [m.geom(f"wall_{s}_image").id for s in cv.SENSOR_SIDES]
-        self._image_pose = [(m.geom_pos[g].copy(), self._patch_pivot(g, side)) for g, side in
+        self._image_pose = [(m.geom_pos[g].copy(), self._wall_pivot(g, side)) for g, side in
                             zip(self._image_geoms, (1.0, -1.0), strict=True)]
         self.geometry = GraspGeometry.nominal(self.spec)
         self.reset()
 
-    def _patch_pivot(self, geom: int, sgn: float) -> np.ndarray:
-        """The point (in the patch geom's body frame) on the wall's outer line at the grasp height,
+    def _wall_pivot(self, geom: int, sgn: float) -> np.ndarray:
+        """The point (in the imaged wall geom's body frame) on the wall's outer line at the grasp height,
         about which the wall's slope turns: the wall body's origin on a compliant cup, the outer
         wall at the grasp height on a rigid one (whose patches sit in the cup body)."""
         m = self.model
