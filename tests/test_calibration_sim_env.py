@@ -26,5 +26,8 @@ def test_sim_protocol_calibrates_and_writes_loadable_params(tmp_path):
     assert np.percentile(static_sy, 99.9) <= params.theta_s <= min(result.samples["slip_peaks"])
     assert 0 < params.f_stop < params.f_lim
     assert params.theta_c < 0
+    # the episodes' recorders are merged with their gripper state: the grip ceilings are calibrated
+    assert params.squeeze_lim is not None and params.squeeze_lim > 0
+    assert params.e_lim == pytest.approx(ph1.HOLD_EFFORT["soft"], rel=0.05)
     text = paths["comparison"].read_text()
     assert "| liftoff |" in text  # liftoffs are slip events, as in the paper's Exp. 2

@@ -170,6 +170,7 @@ class ProtocolRecorder:
         self._events += other._events
         self._slip += other._slip
         self._episode += other._episode
+        self._gripper += other._gripper
 
     def new_episode(self, left: np.ndarray, right: np.ndarray) -> None:
         """Start a further trial: new no-contact reference, EMA and previous frame cleared."""
@@ -202,7 +203,7 @@ class ProtocolRecorder:
         return CalibrationRecording.from_readings(
             self._readings, self._events, self._slip, self.params, episode=self._episode, noise=self.noise,
             frame_shape=self._reference[0].shape[:2],
-            gripper=self._gripper if np.isfinite(self._gripper).all() else None,
+            gripper=self._gripper if self._gripper and np.isfinite(self._gripper).all() else None,
         )
 
     def close(self) -> None:
