@@ -25,6 +25,9 @@ from typing import Any
 
 import numpy as np
 
+from tactilereflex_gym.reflex.record import as_float as _num
+from tactilereflex_gym.reflex.record import as_pair as _pair
+
 ERR_NO_RERUN = (
     "Rerun recordings need the rerun-sdk package: pip install 'tactilereflex-gym[viz]' "
     "(or pip install rerun-sdk)"
@@ -73,22 +76,6 @@ def contact_masks(env) -> tuple[np.ndarray, np.ndarray] | None:
         inner = getattr(inner, "env", None)
     return None
 
-
-def _num(v: Any) -> float:
-    if v is None:
-        return math.nan
-    try:
-        return float(v)
-    except (TypeError, ValueError):
-        return math.nan
-
-
-def _pair(v: Any) -> tuple[float, float]:
-    try:
-        a, b = v
-        return _num(a), _num(b)
-    except (TypeError, ValueError):
-        return math.nan, math.nan
 
 
 class RerunRecorder:

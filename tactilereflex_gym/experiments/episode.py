@@ -13,6 +13,9 @@ from typing import Any
 
 import numpy as np
 
+from tactilereflex_gym.reflex.record import as_float as _num
+from tactilereflex_gym.reflex.record import as_pair as _pair
+
 STATE_CODES = {"IDLE": 0, "CLOSING": 1, "HOLDING": 2, "FROZEN": 3, "OFF": 4}
 """Integer codes of the wrapper's state labels in the ``state`` series (-1: unknown / not reported).
 FROZEN is the frozen-effort baseline after its hold; OFF a disabled (pass-through) reflex."""
@@ -77,24 +80,6 @@ def flatten(d: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
             out[key] = v
     return out
 
-
-def _num(v: Any) -> float:
-    if v is None:
-        return math.nan
-    if isinstance(v, (bool, np.bool_)):
-        return float(v)
-    try:
-        return float(v)
-    except (TypeError, ValueError):
-        return math.nan
-
-
-def _pair(v: Any) -> tuple[float, float]:
-    try:
-        a, b = v
-        return _num(a), _num(b)
-    except (TypeError, ValueError):
-        return math.nan, math.nan
 
 
 def _state_code(v: Any) -> int:

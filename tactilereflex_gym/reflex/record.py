@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 from tactilereflex_gym.reflex.proxies import ProxyReading
@@ -94,3 +95,22 @@ class EpisodeCounters:
             k["effort_min"] = e if k["effort_min"] is None else min(k["effort_min"], e)
             k["effort_max"] = e if k["effort_max"] is None else max(k["effort_max"], e)
         return dict(k)
+
+
+def as_float(v: Any) -> float:
+    """``float(v)``, NaN for None or anything that is not a number (a record's missing value)."""
+    if v is None:
+        return math.nan
+    try:
+        return float(v)
+    except (TypeError, ValueError):
+        return math.nan
+
+
+def as_pair(v: Any) -> tuple[float, float]:
+    """Two floats from a (position, effort)-like pair, (NaN, NaN) when ``v`` is not one."""
+    try:
+        a, b = v
+        return as_float(a), as_float(b)
+    except (TypeError, ValueError):
+        return math.nan, math.nan
