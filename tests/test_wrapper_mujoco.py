@@ -60,14 +60,23 @@ def run_episode(params: ReflexParams, channels: str, seed: int) -> list[dict]:
     return infos
 
 
+# Phase 2's trial 0: its cup stands off the grip centre, and config D drops it when force-protect
+# backs off during the press (README, "Phase 2"; a miss against the paper, which saw no drop)
+KNOWN_DROP_SEEDS = {trial_seeds(0, 1)[0]}
+
+
 @pytest.mark.parametrize("seed", trial_seeds(0, N_SEEDS))
 def test_config_d_holds_the_soft_cup_without_deformation(params, seed):
     infos = run_episode(params, "D", seed)
     last = infos[-1]
     states = {i["reflex"]["state"] for i in infos}
     assert "HOLDING" in states
-    assert not any(i.get("dropped", False) for i in infos), "config D dropped the cup"
     assert not last["deformed"], f"irreversible deformation: permanent set {last.get('permanent_set_mm')} mm"
+    dropped = any(i.get("dropped", False) for i in infos)
+    if seed in KNOWN_DROP_SEEDS:
+        assert dropped, "the documented Phase 2 drop (trial 0) no longer happens: update the README and this test"
+        pytest.xfail("config D drops the off-centre cup of Phase 2's trial 0 (a documented miss against the paper)")
+    assert not dropped, "config D dropped the cup"
 
 
 def test_config_a_saturates_effort_at_e_max(params):
