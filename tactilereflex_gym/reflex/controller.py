@@ -217,6 +217,18 @@ class ReflexController:
         self.position = max(self.position - p.close_step, p.p_min)
         return self._cmd(reading=reading)
 
+    def _track_cop(self, cy: float | None) -> float | None:
+        """Advance the slow CoP reference with ``cy`` and return dC_y (None without a CoP, and on
+        the frame that initialises the reference)."""
+        if cy is None:
+            return None
+        if self.cop_ref is None:
+            self.cop_ref = cy  # initialised now; release needs it tracked from the next frame
+            return None
+        a = self.params.alpha_bg
+        self.cop_ref = (1 - a) * self.cop_ref + a * cy
+        return cy - self.cop_ref
+
     def _holding(self, reading: ProxyReading | None, fault: str | None) -> ReflexCommand:
         p = self.params
         assert self.p_hold is not None
@@ -224,13 +236,7 @@ class ReflexController:
             return self._cmd(reading=reading, fault=fault)
         assert reading is not None
         cy = reading.cop_y_mean
-        dcy = None
-        if cy is not None:
-            if self.cop_ref is None:
-                self.cop_ref = cy  # initialised now; release needs it tracked from the next frame
-            else:
-                self.cop_ref = (1 - p.alpha_bg) * self.cop_ref + p.alpha_bg * cy
-                dcy = cy - self.cop_ref
+        dcy = self._track_cop(cy)
         slip = slip_flags(reading, p.theta_s)
         e, pos = self.effort, self.position
         # R1 may have taken the effort below a nominal effort above e_init: only R2 raises it again

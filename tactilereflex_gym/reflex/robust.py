@@ -135,13 +135,7 @@ class RobustReflexController(ReflexController):
         assert reading is not None
         clamp_effort, clamp_squeeze = "effort" in self.components, "squeeze" in self.components
         cy = reading.cop_y_mean
-        dcy = None
-        if cy is not None:
-            if self.cop_ref is None:
-                self.cop_ref = cy
-            else:
-                self.cop_ref = (1 - p.alpha_bg) * self.cop_ref + p.alpha_bg * cy
-                dcy = cy - self.cop_ref
+        dcy = self._track_cop(cy)
         slip = slip_flags(reading, p.theta_s)
         e, pos = self.effort, self.position
         floor = min(self.e_floor, e)
