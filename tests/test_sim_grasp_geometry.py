@@ -2,6 +2,7 @@
 
 import math
 
+import mujoco
 import numpy as np
 import pytest
 
@@ -68,22 +69,17 @@ def test_reset_places_the_cup_and_turns_the_walls(cup):
 
 def _held_proxies(geometry: GraspGeometry, config: TactileConfig, seed: int = 0):
     """Mean (left, right) raw F_n and contact support of a 2.5 N soft-cup hold without support."""
-    w = SimWorld("soft", 45.0)
-    w.reset(geometry=geometry)
+    w = grasped_hold("soft", 45.0, effort=2500, settle_s=0.8, geometry=geometry)
     sensor = TactileSensorModel(w.model, config)
     sensor.reset(np.random.default_rng(seed))
+    empty = mujoco.MjData(w.model)  # the open gripper at home: the no-contact reference
+    mujoco.mj_forward(w.model, empty)
     proxies = TactileProxies(ReflexParams())
-    proxies.set_reference(*sensor.render(w.data))
-    w.set_gripper(2 * (w.spec.radius + scene.WALL_THICK) - 0.01, 2500)
-    w.step(0.6)
-    w.set_gripper(w.gripper_state()[0], 2500)
-    w.step(0.2)
-    w.remove_support()
-    w.step(0.8)
+    proxies.set_reference(*sensor.render(empty))
     fn, area = [], []
     for _ in range(8):
         w.step(1 / 12)
-        r = proxies.update(*sensor.render(w.data))
+        r = proxies.update(*sensor.render(w.data), refresh_reference=False)
         fn.append((r.left.fn_raw, r.right.fn_raw))
         area.append((r.left.support, r.right.support))
     assert (w.last["pad_normal_force"] > 2.0).all() and not w.last["dropped"]

@@ -567,11 +567,15 @@ def grasped_hold(
     remove_support: bool = True,
     settle_s: float = 1.0,
     grasp_offset=(0.0, 0.0, 0.0),
+    geometry: GraspGeometry | None = None,
 ) -> SimWorld:
     """A world with the cup statically held: close at ``effort`` until the pads stop, hold the
     measured stroke (as the reflex does), then (optionally) lower the support block away.
-    ``grasp_offset`` (m) places the cup off the gripper centre as in ``SimWorld``."""
+    ``grasp_offset`` (m) places the cup off the gripper centre as in ``SimWorld``; ``geometry``
+    is the trial's grasp geometry (the cup's nominal one by default)."""
     w = SimWorld(cup, volume_ml, grasp_offset)
+    if geometry is not None:
+        w.reset(geometry=geometry)
     outer = 2 * (w.spec.radius + scene.WALL_THICK)
     w.set_gripper(max(outer - 0.01, 0.0), effort)
     w.step(0.6)
