@@ -377,6 +377,40 @@ def test_runner_uses_the_fresh_calibration_everywhere(tmp_path, monkeypatch, cap
     assert rescored.split("| source | in |")[1] == md.split("| source | in |")[1]  # same rows, same verdicts
 
 
+def test_the_backend_reaches_every_stage(tmp_path, monkeypatch, capsys):
+    """--backend ray --address ADDR: the calibration's protocol episodes, the liftoffs, Phase 2 and
+    Phase 3 all run there, and the scorecard says where."""
+    runs = synthetic_runs(tmp_path / "out")
+    seen = []
+
+    def fake_calibrate(job):
+        seen.append(("calibrate", job.backend, job.address, job.workers))
+        return runs.calibrations[job.cup]
+
+    def fake_trials(specs, fn, **kw):
+        seen.append(("liftoff", kw["backend"], kw["address"], kw["workers"]))
+        return [runs.liftoff[s.cup][0] for s in specs]
+
+    def fake_phase(name, results):
+        def run(**kw):
+            seen.append((name, kw["backend"], kw["address"], kw["workers"]))
+            return ExperimentResult(out=Path(kw["out"]), results=results, table="")
+        return run
+
+    monkeypatch.setattr(fidelity, "calibrate_cup", fake_calibrate)
+    monkeypatch.setattr(fidelity.common, "run_trials", fake_trials)
+    monkeypatch.setattr(fidelity, "run_ablation", fake_phase("ablation", runs.ablation))
+    monkeypatch.setattr(fidelity, "run_pour", fake_phase("pour", runs.pour))
+    out = tmp_path / "out"
+    assert main(["fidelity", "--trials", "1", "--backend", "ray", "--address", "auto", "--out", str(out),
+                 "--no-progress"]) == 0
+    assert {stage for stage, *_ in seen} == {"calibrate", "liftoff", "ablation", "pour"}
+    assert all(tuple(where) == ("ray", "auto", None) for _, *where in seen), seen
+    md = (out / "scorecard.md").read_text()
+    assert "tactilereflex fidelity --trials 1 --backend ray --address auto" in md and "Ray (cluster auto)" in md
+    assert "Ray (cluster auto)" in capsys.readouterr().out
+
+
 def test_rescore_without_a_run_exits_2(tmp_path, capsys):
     assert main(["fidelity", "--rescore", "--out", str(tmp_path)]) == 2
     assert "runs.pkl not found" in capsys.readouterr().err

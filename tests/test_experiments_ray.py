@@ -110,3 +110,17 @@ def test_ray_calibration_equals_one_process(ray_executor, tmp_path):
     assert sorted(a.files) == sorted(b.files)
     assert all(np.array_equal(a[k], b[k], equal_nan=a[k].dtype.kind == "f") for k in a.files)
     assert one.params.theta_s == ray.params.theta_s
+
+
+@pytest.mark.slow  # MuJoCo pours
+def test_ray_stress_equals_process(ray_executor, tmp_path):
+    from importlib import resources
+
+    from tactilereflex_gym.experiments.stress import run_stress
+
+    shipped = resources.files("tactilereflex_gym") / "data" / "calibrated_soft_160x120.json"
+    kw = dict(trials=1, conditions=["vol30"], params={"soft": str(shipped)}, progress=False)
+    local = run_stress(out=tmp_path / "p", workers=1, **kw)
+    ray = run_stress(out=tmp_path / "r", backend="ray", **kw)
+    assert _rows(local) == _rows(ray) and len(_rows(ray)) == 2  # D and R
+    assert "Ray (local instance" in (tmp_path / "r" / "table.md").read_text()

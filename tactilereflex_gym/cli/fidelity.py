@@ -7,7 +7,7 @@ import argparse
 import shlex
 import sys
 
-from tactilereflex_gym.experiments.common import default_workers
+from tactilereflex_gym.cli.backend_options import add_backend_args, describe, resolved_workers
 from tactilereflex_gym.sim.cup import CUP_TYPES
 
 ERR_PREFIX = "tactilereflex fidelity: error: {exc}"
@@ -23,7 +23,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     )
     p.add_argument("--trials", type=int, default=5,
                    help="trials per condition in Exp. 2, Phase 2 and Phase 3 (paper: 5)")
-    p.add_argument("--workers", type=int, default=default_workers(), help="parallel processes (cups, trials)")
+    add_backend_args(p, "trial")
     p.add_argument("--out", default="results/fidelity", help="results folder (scorecard.md/.csv/.png, run data)")
     p.add_argument("--cups", nargs="+", choices=CUP_TYPES, default=list(CUP_TYPES),
                    help="cups to calibrate (Phase 2 and 3 need the soft cup)")
@@ -42,8 +42,12 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 def canonical_command(args: argparse.Namespace) -> str:
     """The command line that reproduces this run, every option spelled out (for the scorecard)."""
-    parts = ["tactilereflex", "fidelity", "--trials", str(args.trials), "--workers", str(args.workers),
-             "--out", args.out, "--cups", *args.cups]
+    parts = ["tactilereflex", "fidelity", "--trials", str(args.trials)]
+    if resolved_workers(args) is not None:
+        parts += ["--workers", str(resolved_workers(args))]
+    if args.backend != "process":
+        parts += ["--backend", args.backend] + (["--address", args.address] if args.address else [])
+    parts += ["--out", args.out, "--cups", *args.cups]
     if args.seed != 0:
         parts += ["--seed", str(args.seed)]
     if args.calib_episodes != DEFAULT_CALIB_EPISODES:
@@ -60,9 +64,9 @@ def run(args: argparse.Namespace) -> int:
     command = canonical_command(args)
     try:
         res = rescore(args.out) if args.rescore else run_fidelity(
-            trials=args.trials, workers=args.workers, out=args.out, cups=args.cups, seed=args.seed,
+            trials=args.trials, workers=resolved_workers(args), out=args.out, cups=args.cups, seed=args.seed,
             calib_episodes=args.calib_episodes, static_hold_s=args.static_hold_s, progress=not args.no_progress,
-            command=command,
+            command=command, backend=args.backend, address=args.address,
         )
     except (FileNotFoundError, ValueError) as exc:
         print(ERR_PREFIX.format(exc=exc), file=sys.stderr)
@@ -74,6 +78,6 @@ def run(args: argparse.Namespace) -> int:
     if args.rescore:
         print(f"rescored {res.out} from its saved runs (the run itself took {res.wall_s:.1f} s)")
     else:
-        print(f"wall time: {res.wall_s:.1f} s ({args.workers} worker(s))")
+        print(f"wall time: {res.wall_s:.1f} s ({describe(args)})")
     print(res.summary)
     return 0

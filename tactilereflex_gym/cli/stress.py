@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from tactilereflex_gym.experiments.common import default_workers
+from tactilereflex_gym.cli.backend_options import add_backend_args, describe, resolved_workers
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -24,7 +24,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--conditions", nargs="+", default=None, choices=CONDITION_NAMES,
                    help="default: all (ppo / bc only when --ppo / --bc is given)")
     p.add_argument("--out", default="results/stress", help="results folder")
-    p.add_argument("--workers", type=int, default=default_workers(), help="parallel trial processes")
+    add_backend_args(p)
     p.add_argument("--seed", type=int, default=0, help="base seed (trial i gets the same seed under every controller)")
     p.add_argument("--params", default=None, help="soft-cup params.json with the grip ceiling (default: calibrate)")
     p.add_argument("--params-hard", default=None, help="hard-cup params.json (default: calibrate)")
@@ -55,13 +55,13 @@ def run(args: argparse.Namespace) -> int:
     params = {k: v for k, v in (("soft", args.params), ("hard", args.params_hard)) if v}
     try:
         res = run_stress(trials=args.trials, controllers=args.controllers, conditions=conditions, out=args.out,
-                         workers=args.workers, seed=args.seed, params=params, bundles=bundles,
-                         progress=not args.no_progress)
+                         workers=resolved_workers(args), seed=args.seed, params=params, bundles=bundles,
+                         progress=not args.no_progress, backend=args.backend, address=args.address)
     except (FileNotFoundError, ValueError) as exc:
         print(f"tactilereflex stress: error: {exc}", file=sys.stderr)
         return 2
     print(res.files["table"].read_text())
-    print(f"wall time: {res.wall_s:.1f} s ({args.workers} worker(s))")
+    print(f"wall time: {res.wall_s:.1f} s ({describe(args)})")
     for name, path in res.files.items():
         print(f"{name:>8}: {path}")
     return 0

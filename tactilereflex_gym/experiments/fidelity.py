@@ -3,7 +3,8 @@
 Stages (``tactilereflex fidelity``):
 
 1. **calibrate** each cup with the Phase 1 protocol (:func:`run_sim_calibration`, the same as
-   ``tactilereflex calibrate``; the cups in parallel when ``workers`` > 1);
+   ``tactilereflex calibrate``; one cup after the other, each spreading its protocol episodes over
+   the backend);
 2. **liftoff** (Exp. 2): ``trials`` liftoffs per cup of ``CalibrationProtocol-v0`` (45 ml, as the
    protocol) under the reflex (config D) with that cup's fresh thresholds, stopped 1 s after the
    liftoff window; the protocol itself holds with a scripted grasp, so it cannot show the reflex's
@@ -20,13 +21,11 @@ from __future__ import annotations
 import json
 import logging
 import math
-import multiprocessing as mp
 import pickle
 import subprocess
 import time
 import warnings
 from collections.abc import Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -77,7 +76,7 @@ ERR_NO_LIFTOFF = "{env} has no liftoff event in its timeline: the Exp. 2 trial c
 
 @dataclass(frozen=True)
 class CalibrationJob:
-    """One cup's Phase 1 run (picklable, for a worker process)."""
+    """One cup's Phase 1 run; its protocol episodes run as trials on ``backend``."""
 
     cup: str
     out_dir: str
@@ -85,6 +84,9 @@ class CalibrationJob:
     seed: int
     static_hold_s: float
     progress: bool
+    workers: int | None = 1
+    backend: str = "process"
+    address: str | None = None
 
 
 def calibrate_cup(job: CalibrationJob) -> CupCalibration:
@@ -97,34 +99,25 @@ def calibrate_cup(job: CalibrationJob) -> CupCalibration:
             cup=job.cup, out_dir=job.out_dir, episodes=job.episodes, seed=job.seed,
             static_hold_s=job.static_hold_s, base=ReflexParams(), progress=job.progress,
             tactile=TactileConfig(width=TACTILE_SIZE[0], height=TACTILE_SIZE[1]),
+            workers=job.workers, backend=job.backend, address=job.address,
         )
     notes = list(dict.fromkeys(str(w.message) for w in caught))
     return CupCalibration(cup=job.cup, params=result.params, recording=CalibrationRecording.load(paths["recording"]),
                           heldout=result.heldout, params_path=str(paths["params"]), notes=notes)
 
 
-def _calibrate(jobs: Sequence[CalibrationJob], workers: int, on_done) -> tuple[dict[str, CupCalibration],
-                                                                              dict[str, str]]:
+def _calibrate(jobs: Sequence[CalibrationJob], on_done) -> tuple[dict[str, CupCalibration], dict[str, str]]:
+    """Calibrate the cups one after the other (each spreads its protocol episodes over the backend)."""
     done: dict[str, CupCalibration] = {}
     failed: dict[str, str] = {}
-
-    def keep(job: CalibrationJob, fn) -> None:
+    for job in jobs:
         try:
-            done[job.cup] = fn()
+            done[job.cup] = calibrate_cup(job)
         except (ValueError, RuntimeError) as exc:
             # a cup whose data cannot support a threshold is a finding, not a crash: its rows say so
             logger.warning("calibration of the %s cup failed: %s", job.cup, exc)
             failed[job.cup] = str(exc)
         on_done(job.cup)
-
-    if workers > 1 and len(jobs) > 1:
-        with ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=mp.get_context("spawn")) as pool:
-            futures = {pool.submit(calibrate_cup, job): job for job in jobs}
-            for fut in as_completed(futures):
-                keep(futures[fut], fut.result)
-    else:
-        for job in jobs:
-            keep(job, lambda job=job: calibrate_cup(job))
     return done, failed
 
 
@@ -192,8 +185,15 @@ def run_fidelity(
     volumes: Sequence[float] = VOLUMES_ML,
     progress: bool = True,
     command: str = "",
+    backend: str = "process",
+    address: str | None = None,
 ) -> FidelityResult:
-    """Calibrate, run Exp. 2, Phase 2 and Phase 3 on the fresh thresholds, write the scorecard."""
+    """Calibrate, run Exp. 2, Phase 2 and Phase 3 on the fresh thresholds, write the scorecard.
+
+    Every stage runs its trials (the calibration's protocol episodes too) on ``backend``:
+    ``workers`` processes, or Ray tasks on a local instance or the cluster at ``address``
+    (:func:`~tactilereflex_gym.experiments.executor.make_executor`); the results do not depend on
+    where they ran."""
     from tqdm.auto import tqdm
 
     cups = tuple(dict.fromkeys(cups))
@@ -201,8 +201,8 @@ def run_fidelity(
         raise ValueError(ERR_CUPS.format(choices=CUP_TYPES, cups=list(cups)))
     if not isinstance(trials, int) or isinstance(trials, bool) or trials < 1:
         raise ValueError(common.ERR_TRIALS.format(trials=trials))
-    if not isinstance(workers, int) or isinstance(workers, bool) or workers < 1:
-        raise ValueError(common.ERR_WORKERS.format(workers=workers))
+    if backend == "process" or workers is not None:
+        common.check_workers(workers)
     if not isinstance(calib_episodes, int) or isinstance(calib_episodes, bool) or calib_episodes < 1:
         raise ValueError(ERR_EPISODES.format(value=calib_episodes))
     if not (isinstance(static_hold_s, (int, float)) and math.isfinite(static_hold_s) and 1 <= static_hold_s <= 600):
@@ -220,8 +220,8 @@ def run_fidelity(
         bar.set_description("fidelity: calibrate " + " + ".join(cups))
         t0 = time.perf_counter()
         jobs = [CalibrationJob(c, str(outp / f"calibration_{c}"), calib_episodes, seed, float(static_hold_s),
-                               progress and (workers == 1 or len(cups) == 1)) for c in cups]
-        done, runs.failed = _calibrate(jobs, workers, lambda cup: bar.update(1))
+                               progress, workers, backend, address) for c in cups]
+        done, runs.failed = _calibrate(jobs, lambda cup: bar.update(1))
         runs.calibrations = {c: done[c] for c in cups if c in done}  # cup order, not completion order
         stage_wall["calibrate"] = time.perf_counter() - t0
 
@@ -235,7 +235,7 @@ def run_fidelity(
                  for c in cups if c in runs.calibrations for i, s in enumerate(seeds)]
         if specs:
             lift = common.run_trials(specs, run_liftoff_trial, workers=workers, desc="liftoff (Exp. 2)",
-                                     progress=progress)
+                                     progress=progress, backend=backend, address=address)
             for r in lift:
                 runs.liftoff.setdefault(r.spec.cup, []).append(r)
             liftoff_dir = common.ensure_out_dir(outp / "liftoff")
@@ -249,13 +249,15 @@ def run_fidelity(
             bar.set_description("fidelity: ablation (Phase 2)")
             t0 = time.perf_counter()
             runs.ablation = run_ablation(cup="soft", trials=trials, out=outp / "ablation", workers=workers,
-                                         params_path=fresh, seed=seed, video=False, progress=progress).results
+                                         params_path=fresh, seed=seed, video=False, progress=progress,
+                                         backend=backend, address=address).results
             stage_wall["ablation"] = time.perf_counter() - t0
             bar.update(1)
             bar.set_description("fidelity: pour (Phase 3)")
             t0 = time.perf_counter()
             runs.pour = run_pour(cup="soft", volumes=volumes, trials=trials, out=outp / "pour", workers=workers,
-                                 params_path=fresh, seed=seed, video=False, progress=progress).results
+                                 params_path=fresh, seed=seed, video=False, progress=progress,
+                                 backend=backend, address=address).results
             stage_wall["pour"] = time.perf_counter() - t0
             bar.update(1)
         elif soft:
@@ -269,7 +271,8 @@ def run_fidelity(
     with runs_path.open("wb") as fh:
         pickle.dump(runs, fh, protocol=pickle.HIGHEST_PROTOCOL)
     run_info = {
-        "command": command, "trials": trials, "workers": workers, "cups": list(cups), "seed": seed,
+        "command": command, "trials": trials, "workers": workers, "backend": backend, "address": address,
+        "cups": list(cups), "seed": seed,
         "calib_episodes": calib_episodes, "static_hold_s": static_hold_s, "volumes": [float(v) for v in volumes],
         "wall_s": stage_wall, "git": git,
         "params": {c: cal.params_path for c, cal in runs.calibrations.items()},
@@ -329,7 +332,8 @@ def _header(runs: FidelityRuns, info: dict[str, Any]) -> str:
     wall = info.get("wall_s", {})
     seed, episodes = int(info.get("seed", 0)), int(info.get("calib_episodes", 0))
     stages = ", ".join(f"{k} {v:.0f} s" for k, v in wall.items() if k != "total")
-    lines.append(f"Wall time {wall.get('total', 0):.0f} s with {info.get('workers')} worker(s) ({stages}). "
+    where = common.where_text(info.get("backend", "process"), info.get("workers"), info.get("address"))
+    lines.append(f"Wall time {wall.get('total', 0):.0f} s with {where} ({stages}). "
                  f"Phase 1: {episodes} protocol episodes per cup with {info.get('static_hold_s', 0):g} s of static "
                  f"hold each, seeds {seed}-{seed + episodes - 1}, {TACTILE_SIZE[0]}x{TACTILE_SIZE[1]} tactile "
                  f"frames; Exp. 2, Phase 2 and Phase 3: N = {info.get('trials')} per condition, base seed {seed}.")

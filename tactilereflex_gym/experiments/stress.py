@@ -202,9 +202,11 @@ def run_stress_trial(spec: TrialSpec) -> TrialResult:
 
 # ---------------------------------------------------------------------- calibration
 def calibrated_params(cup: str, out: Path, params_path: str | Path | None, controllers: Sequence[str],
-                      progress: bool) -> Path:
+                      progress: bool, workers: int | None = 1, backend: str = "process",
+                      address: str | None = None) -> Path:
     """The params file for ``cup``: ``params_path`` (checked for the ceiling the controllers need), or
-    a fresh Phase 1 calibration at the suite's resolution in ``out/calibration_<cup>``."""
+    a fresh Phase 1 calibration at the suite's resolution in ``out/calibration_<cup>`` (its protocol
+    episodes on ``backend``)."""
     needs_ceiling = [c for c in controllers if c in ROBUST_VARIANTS and set(ROBUST_VARIANTS[c]) & {"effort", "squeeze"}]
     if params_path is not None:
         path = Path(params_path)
@@ -222,7 +224,8 @@ def calibrated_params(cup: str, out: Path, params_path: str | Path | None, contr
 
     h, w = TACTILE_RESOLUTION
     _, files = run_sim_calibration(cup=cup, out_dir=folder, tactile=TactileConfig(width=w, height=h),
-                                   base=ReflexParams(), progress=progress)
+                                   base=ReflexParams(), progress=progress, workers=workers, backend=backend,
+                                   address=address)
     return Path(files["params"])
 
 
@@ -237,11 +240,14 @@ def run_stress(
     params: Mapping[str, str | Path] | None = None,
     bundles: Mapping[str, str | Path] | None = None,
     progress: bool = True,
+    backend: str = "process",
+    address: str | None = None,
 ) -> common.ExperimentResult:
     """Run the suite and write its outputs (module docstring) into ``out``.
 
     ``params``: cup -> params.json (else calibrated here); ``bundles``: ``"ppo"`` / ``"bc"`` -> policy
-    bundle folder, needed by the learned-policy conditions."""
+    bundle folder, needed by the learned-policy conditions. ``backend``/``address``/``workers``: where
+    the trials run (:func:`~tactilereflex_gym.experiments.executor.make_executor`)."""
     bad = [c for c in controllers if c not in CONTROLLER_NAMES]
     if bad:
         raise ValueError(ERR_CONTROLLER.format(bad=bad, choices=list(CONTROLLER_NAMES)))
@@ -254,7 +260,7 @@ def run_stress(
             raise ValueError(ERR_BUNDLE.format(name=c.name, kind=c.policy))
     outp = common.ensure_out_dir(out)
     params = dict(params or {})
-    ppaths = {cup: calibrated_params(cup, outp, params.get(cup), controllers, progress)
+    ppaths = {cup: calibrated_params(cup, outp, params.get(cup), controllers, progress, workers, backend, address)
               for cup in sorted({c.cup for c in conds})}
     seeds = common.trial_seeds(seed, trials)
     specs = [
@@ -266,7 +272,8 @@ def run_stress(
         for i, s in enumerate(seeds)
     ]
     t0 = time.perf_counter()
-    results = common.run_trials(specs, run_stress_trial, workers=workers, desc="stress", progress=progress)
+    results = common.run_trials(specs, run_stress_trial, workers=workers, desc="stress", progress=progress,
+                                backend=backend, address=address)
     wall = time.perf_counter() - t0
     rows = [r.row() for r in results]
     series_dir = outp / "trials"
@@ -277,7 +284,7 @@ def run_stress(
     header = (f"N = {trials} per condition and controller (paired seeds from base seed {seed}); tactile "
               f"{TACTILE_RESOLUTION[1]}x{TACTILE_RESOLUTION[0]}; thresholds from "
               + ", ".join(f"`{common.display_path(p)}` ({cup})" for cup, p in ppaths.items())
-              + f"; wall time {wall:.0f} s with {workers} worker(s).\n\n")
+              + f"; wall time {wall:.0f} s with {common.where_text(backend, workers, address)}.\n\n")
     files = {
         "csv": report.write_csv(rows, outp / "trials.csv"),
         "table": report.write_markdown(header + table, outp / "table.md", title="Stress suite"),
@@ -286,7 +293,8 @@ def run_stress(
         "series": series_dir,
     }
     (outp / "run.json").write_text(json.dumps(
-        {"trials": trials, "seed": seed, "workers": workers, "controllers": list(controllers),
+        {"trials": trials, "seed": seed, "workers": workers, "backend": backend, "address": address,
+         "controllers": list(controllers),
          "conditions": [c.name for c in conds], "params": {k: str(v) for k, v in ppaths.items()},
          "bundles": bundles, "wall_s": wall}, indent=2))
     return common.ExperimentResult(out=outp, results=results, table=table, files=files, wall_s=wall)
