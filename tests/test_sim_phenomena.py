@@ -6,6 +6,7 @@ import pytest
 
 from tactilereflex_gym.reflex.params import ReflexParams
 from tactilereflex_gym.reflex.proxies import TactileProxies
+from tactilereflex_gym.sim import scene
 from tactilereflex_gym.sim import world as W
 from tactilereflex_gym.sim.protocol import ForceEvent, Protocol
 from tactilereflex_gym.sim.tactile import TactileConfig, TactileSensorModel
@@ -173,3 +174,24 @@ def test_5_tilting_drifts_at_frozen_e_init_and_holds_with_more_effort(volume):
     # More effort with a few mm of closure: aligned, water poured, cup intact.
     assert firm["peak_drift"] < 20.0
     assert firm["water_poured_ml"] > 0.3 * volume and firm["is_success"]
+
+
+def test_the_demonstration_closes_on_the_cup_it_is_replayed_on():
+    """The shipped demonstration was made for the soft cup; replayed on the narrower hard cup its
+    grasp closes the same 2 mm inside that cup's wall, so the replay (and the reflex, which never
+    closes further than the policy asks) reaches both walls."""
+    from tactilereflex_gym.envs.pour_env import PourEnv
+
+    strokes = {}
+    for cup in ("soft", "hard"):
+        env = PourEnv(cup=cup, volume_ml=45.0, tactile=None, randomize=False)
+        env.reset(seed=0)
+        demo = env.demo_trajectory()
+        outer = 2 * (env.world.spec.radius + scene.WALL_THICK)
+        strokes[cup] = float(demo["stroke"][demo["grasp"]].min())
+        assert strokes[cup] == pytest.approx(outer - 0.002, abs=1e-9)
+        for k in np.flatnonzero(demo["grasp"])[:24]:
+            _, _, term, _, info = env.step(env.demo_action(int(k)))
+            assert not term
+        assert (info["pad_normal_force"] > 0.3).all(), f"{cup}: {info['pad_normal_force']}"
+    assert strokes["hard"] < strokes["soft"]

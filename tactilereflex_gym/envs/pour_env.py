@@ -64,11 +64,24 @@ class PourEnv(TactileReflexSimEnv):
             t = np.arange(0.0, t_src[-1] + 1e-9, self.control_dt)
             idx = np.clip(np.searchsorted(t_src, t, side="right") - 1, 0, t_src.size - 1)
             q = np.stack([np.interp(t, t_src, demo["q"][:, j]) for j in range(6)], axis=1)
-            sampled = {"t": t, "q": q, "grasp": demo["grasp"][idx], "stroke": demo["stroke"][idx],
+            sampled = {"t": t, "q": q, "grasp": demo["grasp"][idx], "stroke": self._cup_stroke(demo["stroke"][idx]),
                        "effort": demo["effort"][idx], "phase": demo["phase"][idx]}
             actions = np.concatenate([q, sampled["stroke"][:, None], sampled["effort"][:, None]], axis=1)
             cached = self._demo_cache = (key, sampled, actions.astype(np.float32))
         return cached[1], cached[2]
+
+    def _cup_stroke(self, stroke: np.ndarray) -> np.ndarray:
+        """The demonstration's stroke for this env's cup: it was made for the soft cup and closes
+        2 mm inside its outer wall; on a cup of another diameter it closes by the same margin inside
+        that cup's wall (the soft cup's stroke never reaches a narrower cup, and the reflex never
+        closes further than the policy asks)."""
+        from tactilereflex_gym.sim.cup import SOFT_CUP
+
+        shift = 2 * (self.world.nominal_spec.radius - SOFT_CUP.radius)
+        if shift == 0.0:
+            return stroke
+        closed = stroke < float(stroke.max())
+        return np.where(closed, stroke + shift, stroke)
 
     def timeline(self):
         if getattr(self, "_timeline", None) is None:
