@@ -176,7 +176,7 @@ def _git_commit() -> str:
 
 def run_fidelity(
     trials: int = 5,
-    workers: int = 1,
+    workers: int | None = 1,
     out: str | Path = "results/fidelity",
     cups: Sequence[str] = CUP_TYPES,
     seed: int = 0,

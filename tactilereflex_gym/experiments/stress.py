@@ -235,7 +235,7 @@ def run_stress(
     controllers: Sequence[str] = CONTROLLERS,
     conditions: Sequence[str] = CONDITION_NAMES,
     out: str | Path = "results/stress",
-    workers: int = 1,
+    workers: int | None = 1,
     seed: int = 0,
     params: Mapping[str, str | Path] | None = None,
     bundles: Mapping[str, str | Path] | None = None,
