@@ -2,11 +2,10 @@
 
 Configs A-D (:class:`~tactilereflex_gym.reflex.controller.ReflexController`) stay exactly the paper's
 Algorithm 1 and the default. The improved controller is selected by name beside them
-(``channels="R"`` in the wrapper and supervisor); its parts, and the ablation names that run other
-combinations (docs/robust.md holds the ablation on the stress suite). On the current simulator R
-is worse than D on that suite: its commanded squeeze bound, calibrated from the *measured*
+(``channels="R"`` in the wrapper and supervisor). On the current simulator R is worse than D on
+the stress suite (docs/robust.md): its commanded squeeze bound, calibrated from the *measured*
 static-hold squeeze, is a tenth of a millimetre on a rigid cup and lets the grip press with about
-1 N, so it drops it. Use D. The parts:
+1 N, so it drops it. Use D. Its parts, and the ablation names that run other combinations:
 
 * ``squeeze`` (in ``R``; alone: ``Rs``): the stroke is never commanded deeper than ``squeeze_lim``
   below the closing stop (p_hold). F_n is only as good as the contact the policy makes (an
