@@ -160,3 +160,17 @@ def test_merge_joins_runs_and_refuses_a_condition_twice(tmp_path):
     report.write_csv(again, tmp_path / "again" / "trials.csv")
     res = merge_stress_runs([tmp_path / "pour45", tmp_path / "again"], tmp_path / "more")
     assert "| pour45 | D | 2/8 [" in res.table and "D damaged 6, R 0 of 8 paired trials" in res.table
+
+
+def test_carry_jitter_starts_once_the_cup_is_in_the_air():
+    from tactilereflex_gym.experiments.stress import _perturbed
+
+    cond = condition("carry0.05")
+    assert cond.jitter_from_phase == "carry" and cond.jitter_rad == 0.05
+    base = np.zeros(8, np.float32)
+    act = _perturbed(lambda obs, info: base, cond, 12.0, 0, np.full(8, -10.0), np.full(8, 10.0), jitter_from_s=5.0)
+    held = {"reflex": {"state": "HOLDING"}}
+    before = [act(None, {**held, "time": t}) for t in (1.0, 3.0, 4.9)]
+    after = [act(None, {**held, "time": t}) for t in (5.0, 5.1, 5.2)]
+    assert all(np.array_equal(a, base) for a in before)
+    assert all(np.abs(a[:6]).max() > 0 for a in after) and all(a[6:].tolist() == [0.0, 0.0] for a in after)

@@ -63,6 +63,7 @@ ERR_BUNDLE = (
     "condition {name!r} needs a {kind} policy bundle: pass --{kind} PATH (made by the command in "
     "docs/experiments.md, 'Stress suite'), or leave the condition out with --conditions"
 )
+ERR_NO_PHASE = "stress condition {name!r} starts its jitter at phase {phase!r}, which the env's timeline lacks"
 ERR_MERGE_TWICE = "condition {condition!r} with seed {seed} is in both {a} and {b}: merge each trial once"
 ERR_PARAMS_CEILING = (
     "{path} has no calibrated grip ceiling ({missing}), which controller(s) {ctl} need: pass a params.json "
@@ -93,10 +94,12 @@ class ArmJitter:
 HOLD_STATES = ("HOLDING", "FROZEN")
 
 
-def _perturbed(policy, cond: StressCondition, hz: float, seed: int, low: np.ndarray, high: np.ndarray):
-    """``policy`` with the condition's wrist roll, and its arm jitter from the first held step on: the
-    stress is on the layer holding the cup (a jittered approach mostly misses the cup, which tests
-    the policy, not the reflex; the off-centre condition covers the grasp it leaves)."""
+def _perturbed(policy, cond: StressCondition, hz: float, seed: int, low: np.ndarray, high: np.ndarray,
+               jitter_from_s: float = 0.0):
+    """``policy`` with the condition's wrist roll, and its arm jitter from the first held step on
+    (and not before ``jitter_from_s`` of episode time): the stress is on the layer holding the cup
+    (a jittered approach mostly misses the cup, which tests the policy, not the reflex; the
+    off-centre condition covers the grasp it leaves)."""
     jitter = ArmJitter(cond.jitter_rad, cond.jitter_tau_s, hz, seed) if cond.jitter_rad > 0 else None
     held = {"on": False}
 
@@ -105,7 +108,8 @@ def _perturbed(policy, cond: StressCondition, hz: float, seed: int, low: np.ndar
         a[5] += cond.wrist_roll_rad
         reflex = info.get("reflex") if isinstance(info, Mapping) else None
         held["on"] = held["on"] or (isinstance(reflex, Mapping) and reflex.get("state") in HOLD_STATES)
-        if jitter is not None and held["on"]:
+        early = isinstance(info, Mapping) and float(info.get("time", 0.0)) < jitter_from_s
+        if jitter is not None and held["on"] and not early:
             a = jitter(a)
         return np.clip(a, low, high)
 
@@ -192,7 +196,12 @@ def run_stress_trial(spec: TrialSpec) -> TrialResult:
         policy = _learned_policy(cond, spec.options["bundle"], spec.seed) if cond.needs_bundle else replay
         max_steps = n_steps + int(SETTLE_S * hz)
     space = env.action_space
-    policy = _perturbed(policy, cond, hz, spec.seed, space.low, space.high)
+    start = 0.0
+    if cond.jitter_from_phase is not None:
+        start = next((t0 for t0, _, name in env.unwrapped.timeline() if name == cond.jitter_from_phase), None)
+        if start is None:
+            raise ValueError(ERR_NO_PHASE.format(name=cond.name, phase=cond.jitter_from_phase))
+    policy = _perturbed(policy, cond, hz, spec.seed, space.low, space.high, jitter_from_s=start)
     return run_recorded_trial(
         spec, env, policy, max_steps=max_steps,
         caption=lambda r: f"{cond.name} {controller} t={r['t']:.1f}s effort={r['effort']:.0f}",

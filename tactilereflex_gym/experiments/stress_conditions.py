@@ -30,6 +30,9 @@ class StressCondition:
     step the reflex holds the cup on."""
     jitter_tau_s: float = 0.5
     """Correlation time of that noise (s): the demonstrations' DART noise (docs/learning.md)."""
+    jitter_from_phase: str | None = None
+    """Start the jitter at this phase of the pour's timeline instead (``"carry"``: the cup is off
+    its support and in the air), so the grip alone holds the cup while the arm shakes it."""
     grasp_offset_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
     """The cup's grasp point off the gripper centre (m, world), as ``SimWorld(grasp_offset=)``."""
     wrist_roll_rad: float = 0.0
@@ -54,6 +57,8 @@ CONDITIONS: tuple[StressCondition, ...] = (
     StressCondition("jitter0.01", "arm jitter: OU noise 0.01 rad on the joint targets", jitter_rad=0.01),
     StressCondition("jitter0.025", "arm jitter: OU noise 0.025 rad on the joint targets", jitter_rad=0.025),
     StressCondition("jitter0.05", "arm jitter: OU noise 0.05 rad on the joint targets", jitter_rad=0.05),
+    StressCondition("carry0.05", "arm jitter 0.05 rad from the carry on (the cup lifted off its support)",
+                    jitter_rad=0.05, jitter_from_phase="carry"),
     StressCondition("speed1.5", "replay at 1.5x speed", speed=1.5),
     StressCondition("speed2", "replay at 2x speed", speed=2.0),
     StressCondition("vol30", "30 ml", volume_ml=30.0),
