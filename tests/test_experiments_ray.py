@@ -46,6 +46,26 @@ def test_missing_ray_names_the_extra(monkeypatch):
     assert 'pip install "tactilereflex-gym[scale]"' in str(exc.value)
 
 
+@pytest.mark.parametrize("runner", ["stress", "fidelity"])
+def test_missing_ray_stops_a_runner_before_it_works(runner, monkeypatch, tmp_path, capsys):
+    """No calibration is started (and none recorded as failed): exit 2 with the install hint."""
+    from tactilereflex_gym.cli import main
+    from tactilereflex_gym.experiments import fidelity, stress
+
+    monkeypatch.setitem(sys.modules, "ray", None)
+
+    def never(*args, **kwargs):
+        raise AssertionError("work started without its backend")
+
+    monkeypatch.setattr(stress, "calibrated_params", never)
+    monkeypatch.setattr(fidelity, "calibrate_cup", never)
+    out = tmp_path / "out"
+    assert main([runner, "--trials", "1", "--backend", "ray", "--out", str(out), "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert f"tactilereflex {runner}: error:" in err and 'pip install "tactilereflex-gym[scale]"' in err
+    assert not out.exists()
+
+
 def test_process_failure_names_label_and_seed():
     specs = _specs(3, fail_trial=1)
     with pytest.raises(RuntimeError, match=rf"trial t/soft/c/trial1 failed: .*boom.*seed {specs[1].seed}"):

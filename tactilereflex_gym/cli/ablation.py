@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from tactilereflex_gym.cli.backend_options import add_backend_args, describe, resolved_workers
+from tactilereflex_gym.cli.backend_options import RUN_ERRORS, add_backend_args, print_run, resolved_workers
 from tactilereflex_gym.sim.cup import CUP_TYPES
 
 
@@ -49,11 +49,8 @@ def run(args: argparse.Namespace) -> int:
             progress=not args.no_progress,
             rerun=args.rerun,
         )
-    except (FileNotFoundError, ValueError, ImportError, RuntimeError) as exc:
+    except RUN_ERRORS as exc:
         print(f"tactilereflex ablation: error: {exc}", file=sys.stderr)
         return 2
-    print(res.files["table"].read_text())
-    print(f"wall time: {res.wall_s:.1f} s ({describe(args)})")
-    for name, path in res.files.items():
-        print(f"{name:>10}: {path}")
+    print_run(res, args, 10)
     return 0

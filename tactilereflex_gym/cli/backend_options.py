@@ -23,6 +23,11 @@ def add_backend_args(p: argparse.ArgumentParser, what: str = "trial") -> None:
                         "default with --backend ray: a local instance for this run")
 
 
+RUN_ERRORS = (FileNotFoundError, ValueError, ImportError, RuntimeError)
+"""What a runner reports as ``error:`` and exit 2: bad input, a missing file or extra (Ray), a
+trial that failed (named with its seed)."""
+
+
 def resolved_workers(args: argparse.Namespace) -> int | None:
     """``--workers``, or the backend's default (one per CPU here, at most 4; Ray: no cap)."""
     if args.workers is not None:
@@ -33,3 +38,11 @@ def resolved_workers(args: argparse.Namespace) -> int | None:
 def describe(args: argparse.Namespace) -> str:
     """Where the trials ran, for the runners' last line ("2 worker(s)", "Ray (local instance)")."""
     return where_text(args.backend, resolved_workers(args), args.address)
+
+
+def print_run(res, args: argparse.Namespace, width: int) -> None:
+    """A finished runner's table, where and how long it ran, and its files (names ``width`` wide)."""
+    print(res.files["table"].read_text())
+    print(f"wall time: {res.wall_s:.1f} s ({describe(args)})")
+    for name, path in res.files.items():
+        print(f"{name:>{width}}: {path}")

@@ -7,7 +7,7 @@ import argparse
 import shlex
 import sys
 
-from tactilereflex_gym.cli.backend_options import add_backend_args, describe, resolved_workers
+from tactilereflex_gym.cli.backend_options import RUN_ERRORS, add_backend_args, describe, resolved_workers
 from tactilereflex_gym.sim.cup import CUP_TYPES
 
 ERR_PREFIX = "tactilereflex fidelity: error: {exc}"
@@ -68,7 +68,7 @@ def run(args: argparse.Namespace) -> int:
             calib_episodes=args.calib_episodes, static_hold_s=args.static_hold_s, progress=not args.no_progress,
             command=command, backend=args.backend, address=args.address,
         )
-    except (FileNotFoundError, ValueError) as exc:
+    except RUN_ERRORS as exc:
         print(ERR_PREFIX.format(exc=exc), file=sys.stderr)
         return 2
     for source, t in scorecard.tally_by_source(res.rows).items():

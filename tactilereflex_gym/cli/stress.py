@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from tactilereflex_gym.cli.backend_options import add_backend_args, describe, resolved_workers
+from tactilereflex_gym.cli.backend_options import RUN_ERRORS, add_backend_args, print_run, resolved_workers
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -57,11 +57,8 @@ def run(args: argparse.Namespace) -> int:
         res = run_stress(trials=args.trials, controllers=args.controllers, conditions=conditions, out=args.out,
                          workers=resolved_workers(args), seed=args.seed, params=params, bundles=bundles,
                          progress=not args.no_progress, backend=args.backend, address=args.address)
-    except (FileNotFoundError, ValueError) as exc:
+    except RUN_ERRORS as exc:
         print(f"tactilereflex stress: error: {exc}", file=sys.stderr)
         return 2
-    print(res.files["table"].read_text())
-    print(f"wall time: {res.wall_s:.1f} s ({describe(args)})")
-    for name, path in res.files.items():
-        print(f"{name:>8}: {path}")
+    print_run(res, args, 8)
     return 0

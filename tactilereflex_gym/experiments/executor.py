@@ -189,14 +189,23 @@ def import_ray():
     return ray
 
 
-def make_executor(backend: str = "process", workers: int | None = None, address: str | None = None) -> TrialExecutor:
-    """The executor for ``--backend``: ``workers`` processes (default 1) for ``process``; for ``ray``
-    at most ``workers`` trials in flight (default: as many as the cluster has CPUs for)."""
+def check_backend(backend: str, address: str | None = None) -> None:
+    """Refuse a bad ``--backend`` / ``--address`` (and a Ray backend without Ray installed) before
+    a runner starts any work."""
     if backend not in BACKENDS:
         raise ValueError(ERR_BACKEND.format(choices=BACKENDS, backend=backend))
     if backend == "process":
         if address is not None:
             raise ValueError(ERR_ADDRESS_WITHOUT_RAY.format(address=address))
+        return
+    import_ray()
+
+
+def make_executor(backend: str = "process", workers: int | None = None, address: str | None = None) -> TrialExecutor:
+    """The executor for ``--backend``: ``workers`` processes (default 1) for ``process``; for ``ray``
+    at most ``workers`` trials in flight (default: as many as the cluster has CPUs for)."""
+    check_backend(backend, address)
+    if backend == "process":
         return ProcessExecutor(1 if workers is None else workers)
     if workers is not None:
         check_workers(workers)

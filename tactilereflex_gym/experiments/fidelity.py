@@ -33,6 +33,7 @@ from typing import Any
 from tactilereflex_gym.contract import control_hz_of
 from tactilereflex_gym.experiments import common, report, scorecard
 from tactilereflex_gym.experiments.common import TrialResult, TrialSpec
+from tactilereflex_gym.experiments.executor import check_backend
 from tactilereflex_gym.experiments.fidelity_reference import REFERENCES
 from tactilereflex_gym.experiments.fidelity_stats import (
     NM_CALIBRATION_FAILED,
@@ -203,6 +204,8 @@ def run_fidelity(
         raise ValueError(common.ERR_TRIALS.format(trials=trials))
     if backend == "process" or workers is not None:
         common.check_workers(workers)
+    # here, not in a stage: a calibration that raises is recorded as a finding, a missing Ray is not one
+    check_backend(backend, address)
     if not isinstance(calib_episodes, int) or isinstance(calib_episodes, bool) or calib_episodes < 1:
         raise ValueError(ERR_EPISODES.format(value=calib_episodes))
     if not (isinstance(static_hold_s, (int, float)) and math.isfinite(static_hold_s) and 1 <= static_hold_s <= 600):

@@ -29,6 +29,7 @@ import numpy as np
 from tactilereflex_gym.contract import control_hz_of
 from tactilereflex_gym.experiments import common, report, stress_report
 from tactilereflex_gym.experiments.common import TrialResult, TrialSpec
+from tactilereflex_gym.experiments.executor import check_backend
 from tactilereflex_gym.experiments.phase2_ablation import ablation_metrics, hold_policy
 from tactilereflex_gym.experiments.phase3_pour import SETTLE_S, demo_policy, pour_metrics
 from tactilereflex_gym.experiments.stress_conditions import (
@@ -267,6 +268,7 @@ def run_stress(
     for c in conds:
         if c.needs_bundle and c.policy not in bundles:
             raise ValueError(ERR_BUNDLE.format(name=c.name, kind=c.policy))
+    check_backend(backend, address)  # before the calibrations it may run
     outp = common.ensure_out_dir(out)
     params = dict(params or {})
     ppaths = {cup: calibrated_params(cup, outp, params.get(cup), controllers, progress, workers, backend, address)
