@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from tactilereflex_gym.cli import build_parser, main
-from tactilereflex_gym.experiments import fidelity, fidelity_stats, scorecard
+from tactilereflex_gym.experiments import fidelity, fidelity_misses, fidelity_stats, scorecard
 from tactilereflex_gym.experiments.common import ExperimentResult, TrialResult, TrialSpec, shipped_params_path
 from tactilereflex_gym.experiments.episode import STATE_CODES
 from tactilereflex_gym.experiments.fidelity_reference import REFERENCES, Reference
@@ -319,6 +319,31 @@ def test_markdown_csv_and_figure_format(tmp_path):
     assert float(by["thresholds/theta_c/soft"]["accepted_lo"]) == pytest.approx(-13.0)
     png = scorecard.figure(rows, tmp_path / "s.png")
     assert png is not None and png.stat().st_size > 10_000
+
+
+def test_every_diagnosis_explains_rows_of_the_scorecard_and_no_row_has_two():
+    keys = [r.key for r in REFERENCES]
+    for d in fidelity_misses.DIAGNOSES:
+        assert any(d.explains(k) for k in keys), f"{d.name!r} matches no scorecard row"
+        assert d.docs.startswith("docs/") and (Path(__file__).parents[1] / d.docs.split(",")[0]).is_file()
+    assert all(sum(d.explains(k) for d in fidelity_misses.DIAGNOSES) <= 1 for k in keys)
+
+
+def test_a_diagnosis_is_shown_only_where_its_row_misses(tmp_path):
+    ref_a, ref_lr = by_key_ref("ablation/success/A"), by_key_ref("cross/fn_lr/soft")
+    ref_free = by_key_ref("pour/effort_range/45ml/reflex")
+    assert fidelity_misses.diagnosis_for(ref_free.key) is None
+    five = Measurement(value=0.8, k=4, n=5)
+    missing = [scorecard.ScoreRow(ref_a, five, "out"), scorecard.ScoreRow(ref_lr, Measurement(value=1.2), "out"),
+               scorecard.ScoreRow(ref_free, Measurement(value=1440.0), "out")]
+    md = scorecard.markdown(missing)
+    assert "## Why the misses miss" in md and "2 of the 3 misses have a measured cause" in md
+    assert "**Phase 2: the over-squeeze's dent is bounded by the stroke closure** (`ablation/success/A`)" in md
+    assert "**Not diagnosed yet:** `pour/effort_range/45ml/reflex`." in md
+    by = {r["key"]: r for r in csv.DictReader(scorecard.write_csv(missing, tmp_path / "s.csv").open())}
+    assert by["cross/fn_lr/soft"]["diagnosis"] == "Two identical sensors" and by[ref_free.key]["diagnosis"] == ""
+    inside = scorecard.ScoreRow(ref_a, Measurement(value=0.0, k=0, n=5), "in")
+    assert inside.diagnosis is None and "Why the misses miss" not in scorecard.markdown([inside])
 
 
 # ---------------------------------------------------------------------- runner and CLI

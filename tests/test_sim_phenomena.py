@@ -8,6 +8,7 @@ from tactilereflex_gym.reflex.params import ReflexParams
 from tactilereflex_gym.reflex.proxies import TactileProxies
 from tactilereflex_gym.sim import scene
 from tactilereflex_gym.sim import world as W
+from tactilereflex_gym.sim.cup import SOFT_CUP
 from tactilereflex_gym.sim.protocol import ForceEvent, Protocol
 from tactilereflex_gym.sim.tactile import TactileConfig, TactileSensorModel
 from tactilereflex_gym.sim.world import SimWorld, grasped_hold
@@ -92,6 +93,34 @@ def test_4b_brief_peak_leaves_no_irreversible_set():
     w.set_gripper(base - 0.003, 5000)
     s = w.step(1.0)
     assert s["permanent_set_mm"] < 0.5 and not s["deformed"]
+
+
+def _squeeze_to_rest(closure_m: float) -> tuple[float, float, float, float]:
+    """Hold at e_init, then e_max with the stroke ``closure_m`` further in until the wall stops
+    creeping: (pad force at the hold, final pad force, set 4 s before the end, final set in m)."""
+    w = grasped_hold("soft", 45.0, effort=1200)
+    f_hold = float(w.last["pad_normal_force"].mean())
+    w.set_gripper(w.stroke_cmd - closure_m, 5000)
+    w.step(20.0)  # ~6 creep time constants (creep_damping / wall stiffness in series with the servo)
+    before = w.permanent_set_mm() / 1000
+    s = w.step(4.0)
+    return f_hold, float(s["pad_normal_force"].mean()), before, w.permanent_set_mm() / 1000
+
+
+def test_4c_a_sustained_over_squeeze_dents_the_wall_only_as_far_as_the_stroke_closes():
+    # why Phase 2's configs A and C sit on the deformation threshold (docs/simulator.md,
+    # Limitations): at e_max the stroke, not the effort, ends the crush. The wall creeps until the
+    # pad force is back at its yield force, so the set stops short of the closure per side less
+    # the wall's elastic share
+    spec = SOFT_CUP
+    sets = []
+    for closure in (0.004, 0.006):
+        f_hold, f_end, before, final = _squeeze_to_rest(closure)
+        assert f_end == pytest.approx(spec.yield_force, rel=0.05)
+        assert final - before < 0.02 * final  # at rest
+        assert final < closure / 2 - (spec.yield_force - f_hold) / spec.wall_stiffness
+        sets.append(final)
+    assert sets[1] > sets[0] + 0.0005  # 1 mm more per side, about 1 mm more set
 
 
 def test_6_press_release_shifts_load_on_pads():

@@ -10,7 +10,8 @@ Rule (:func:`judge`), the same for every row:
   percentile, a weakest peak, a rate k/n); a statistic the runs do not produce is *not measured*
   and counts neither in nor out.
 
-Outputs: :func:`markdown` (summary per source, then every row), :func:`write_csv` and
+Outputs: :func:`markdown` (summary per source, every row, then why the misses miss: the measured
+diagnoses of :mod:`~tactilereflex_gym.experiments.fidelity_misses`), :func:`write_csv` and
 :func:`figure` (every measured row as a dot with its s.d. against the paper's accepted interval,
 normalised by the paper's value).
 """
@@ -23,6 +24,7 @@ from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+from tactilereflex_gym.experiments.fidelity_misses import DIAGNOSES, Diagnosis, diagnosis_for
 from tactilereflex_gym.experiments.fidelity_reference import POINT_TOLERANCE, REFERENCES, SOURCES, Reference
 from tactilereflex_gym.experiments.fidelity_stats import Measurement
 from tactilereflex_gym.experiments.stats import wilson_interval
@@ -34,7 +36,7 @@ ERR_NO_ROWS = "the scorecard has no rows to write to {path}"
 CSV_COLUMNS = (
     "key", "source", "cite", "statistic", "cup", "paper_kind", "paper_text", "paper_value", "paper_lo", "paper_hi",
     "accepted_lo", "accepted_hi", "unit", "sim_value", "sim_sd", "sim_n", "sim_k", "wilson_lo", "wilson_hi",
-    "verdict", "detail",
+    "verdict", "detail", "diagnosis",
 )
 RULE_TEXT = (
     f"A point value of the paper counts as **in** when the simulated value is within ±{100 * POINT_TOLERANCE:.0f} % "
@@ -60,6 +62,11 @@ class ScoreRow:
         if not self.ref.rate or m.k is None or m.n < 1:
             return None
         return wilson_interval(m.k, m.n)
+
+    @property
+    def diagnosis(self) -> Diagnosis | None:
+        """Why this row misses, where it does and the cause is measured."""
+        return diagnosis_for(self.ref.key) if self.verdict == OUT else None
 
 
 def judge(ref: Reference, meas: Measurement) -> str:
@@ -185,12 +192,32 @@ def markdown(rows: Sequence[ScoreRow], header: str = "") -> str:
             lines.append(f"| {_cell(r.ref.statistic)} | {r.ref.cup} | {_cell(r.ref.cite)} | {_cell(r.ref.paper_text)} "
                          f"| {_cell(sim)} | {n} | {verdict} | {_cell(how)} |")
         lines.append("")
+    lines += _misses(rows)
     missing = [r for r in rows if r.verdict == NOT_MEASURED]
     if missing:
         lines += ["## Not measured", ""]
         lines += [f"- `{r.ref.key}` ({r.ref.statistic}): {r.meas.reason}" for r in missing]
         lines.append("")
     return "\n".join(lines)
+
+
+def _misses(rows: Sequence[ScoreRow]) -> list[str]:
+    """The section that explains the out rows: each diagnosis with its rows, then the undiagnosed."""
+    out = [r for r in rows if r.verdict == OUT]
+    if not out:
+        return []
+    lines = ["## Why the misses miss", "",
+             f"{sum(r.diagnosis is not None for r in out)} of the {len(out)} misses have a measured cause "
+             "(`experiments/fidelity_misses.py`); the rest are not diagnosed yet.", ""]
+    for d in DIAGNOSES:
+        mine = [r for r in out if r.diagnosis is d]
+        if mine:
+            keys = ", ".join(f"`{r.ref.key}`" for r in mine)
+            lines += [f"**{d.name}** ({keys}). {d.text} ({d.docs})", ""]
+    rest = [r for r in out if r.diagnosis is None]
+    if rest:
+        lines += ["**Not diagnosed yet:** " + ", ".join(f"`{r.ref.key}`" for r in rest) + ".", ""]
+    return lines
 
 
 def _csv_num(x: float | None) -> str:
@@ -218,6 +245,7 @@ def write_csv(rows: Sequence[ScoreRow], path: str | Path) -> Path:
                 "sim_n": m.n if m.measured else "", "sim_k": "" if m.k is None else m.k,
                 "wilson_lo": _csv_num(wil[0]) if wil else "", "wilson_hi": _csv_num(wil[1]) if wil else "",
                 "verdict": r.verdict, "detail": m.reason if r.verdict == NOT_MEASURED else m.detail,
+                "diagnosis": r.diagnosis.name if r.diagnosis else "",
             })
     return path
 
