@@ -96,6 +96,27 @@ DIAGNOSES: tuple[Diagnosis, ...] = (
         "docs/simulator.md, Limitations (contacts, wall)",
     ),
     Diagnosis(
+        "No partial slip: a push either sticks or slides",
+        ("separation/push_min/*",),
+        "MuJoCo's friction is point Coulomb friction: the whole contact sticks until the push leaves the "
+        "friction cone, then slides. In the fidelity run's calibration recordings the labelled (physically "
+        "slipping) pushes peak at 1.3-2.5 px/frame on the soft cup and 1.5-2.3 on the hard one, with a "
+        "single weaker one each (0.60, 0.99), while pushes that stay inside the cone show the gel's elastic "
+        "shear at 0.13-1.1. The real gel slips from its contact edge inwards first (partial slip), so its "
+        "weakest slips sit just above the noise (0.21 / 0.20).",
+        "docs/simulator.md, Limitations (friction)",
+    ),
+    Diagnosis(
+        "F_stop is a one-frame lottery",
+        ("thresholds/f_stop/*",),
+        "F_stop is the weakest of the calibration's six contact onsets, each the first frame in which both "
+        "sensors touch. That frame catches the later pad at whatever depth the last 0.2 mm closing step "
+        "leaves it: on the soft cup one episode's onset is 0.007 (50 px of support on one sensor) and the "
+        "other five are 0.15-1.27, around the paper's 1.3. The minimum of such samples is set by the luck "
+        "of one frame.",
+        "docs/calibration.md",
+    ),
+    Diagnosis(
         "Event counts are the protocol's",
         ("separation/liftoff_n/*", "separation/push_n/*"),
         "How many liftoff and push slip events a calibration has is set by how many the protocol makes "
