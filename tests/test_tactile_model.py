@@ -184,7 +184,7 @@ def test_events_peak_clearly_above_the_static_floor(protocol, event):
 def test_slip_moves_the_object_texture_by_the_slip_distance():
     # a kinematic jump of the cup makes the solver report large transient friction, so the elastic
     # shear is switched off here to see the object-fixed texture alone
-    rig = Rig(TactileConfig(shear_compliance_m_per_n=0.0, twist_compliance_rad_per_nm=0.0))
+    rig = Rig(TactileConfig(gel_shear_compliance_m3_per_n=0.0, twist_compliance_rad_per_nm=0.0))
     rig.squeeze(2.0)
     rig.read(2)
     shift_px = 2.0
@@ -214,6 +214,46 @@ def test_load_decrease_moves_the_centre_of_pressure_up():
     shift = np.mean(after) - np.mean(before)
     assert shift < 0  # image y is along gravity: less weight, less downward gel shear
     assert abs(shift) > 5 * max(np.std(before), 0.05)
+
+
+def _hanging(squeeze_n: float) -> Rig:
+    rig = Rig(mass=0.1)
+    rig.squeeze(squeeze_n)
+    rig.remove_support()
+    rig.read(12)
+    return rig
+
+
+def _contact_area(rig: Rig, side: int) -> float:
+    c = rig.sensor.last_contacts[side]
+    return float(np.count_nonzero(rig.sensor._depth(c, float(c.gap.min())))) * rig.sensor.cell_area_m2
+
+
+def test_a_light_grip_shears_the_gel_further_per_newton_than_a_firm_one():
+    # the same weight on the pads: the gel's tangential compliance falls with the contact's size
+    # (Mindlin: (2 - nu) / (8 G a)), so the light grip's gel shows more shear per newton
+    light, firm = _hanging(1.5), _hanging(4.0)
+    for side in (0, 1):
+        per_newton = []
+        for rig in (light, firm):
+            load = rig.sensor._gel_load[side][1]
+            assert abs(load) > 0.1  # half of the 1 N weight, through the gel's play
+            per_newton.append(rig.sensor.gel_shear_m[side][1] / load)
+            compliance = rig.sensor._shear_compliance(_contact_area(rig, side))
+            assert per_newton[-1] == pytest.approx(compliance, rel=0.15)
+        assert per_newton[0] > 1.15 * per_newton[1]
+
+
+def test_tightening_at_a_constant_load_leaves_the_gel_shear():
+    # Mindlin-Deresiewicz: contact area that joins after the load came on carries none of it
+    rig = _hanging(1.5)
+    before = rig.sensor.gel_shear_m
+    area = _contact_area(rig, 0)
+    rig.data.ctrl[:] = 4.0
+    rig.read(12)
+    assert _contact_area(rig, 0) > 1.3 * area
+    for side in (0, 1):
+        assert rig.sensor.gel_shear_m[side][1] == pytest.approx(before[side][1], rel=0.1)
 
 
 def test_off_centre_grasp_asymmetry_with_area_invariant_shear_noise():

@@ -51,6 +51,10 @@ WARN_NONFINITE = (
 )
 
 
+_MINDLIN_FACTOR = (2.0 - 0.5) / 8.0
+"""(2 - nu) / 8 of Mindlin's tangential compliance of a circular contact, nu = 0.5 (an elastomer)."""
+
+
 def _grid_for(pixels: int, requested: int) -> int:
     """Largest grid count <= requested (and <= pixels) that divides the pixel count."""
     n = max(1, min(requested, pixels))
@@ -84,6 +88,7 @@ class TactileSensorModel:
         hx, hy = GEL_HALF_SIZE
         self.px_per_m = self.width / (2 * hx)
         self.cell_m = 2 * hx / self.nx
+        self.cell_area_m2 = self.cell_m * 2 * hy / self.ny
         self.texel_m = c.texture_size_m / TEXELS_PER_FEATURE
         self.probe = PadContactProbe(model, (self.nx, self.ny), c.ray_origin_depth_m, c.ray_cutoff_m,
                                      texture_period_m=TEXTURE_TEXELS * self.texel_m)
@@ -121,6 +126,7 @@ class TactileSensorModel:
         self._twist_state = [0.0, 0.0]
         self._gel_load = [(0.0, 0.0), (0.0, 0.0)]
         self._gel_twist = [0.0, 0.0]
+        self._shear_m = [(0.0, 0.0), (0.0, 0.0)]   # per pad, the gel surface's (x, y) displacement
         self._last_time: float | None = None
         markers = marker_layer(h, w, p.marker_spacing_m * self.px_per_m, p.marker_radius_m * self.px_per_m)
         for _ in range(2):
@@ -137,6 +143,12 @@ class TactileSensorModel:
         # drawn after the patterns, so a change of the spread leaves the gels' patterns as they were
         r = p.exposure_spread
         self.exposure = tuple(float(x) for x in rng.uniform(1 - r, 1 + r, 2)) if r > 0 else (1.0, 1.0)
+
+    @property
+    def gel_shear_m(self) -> tuple[tuple[float, float], tuple[float, float]]:
+        """The gel surface's elastic (x, y) displacement on each pad (left, right) after the last
+        :meth:`render`, m: the shear the images show, before the twist and the jitter."""
+        return self._shear_m[0], self._shear_m[1]
 
     # ------------------------------------------------------------------ rendering
     def render(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
@@ -200,6 +212,7 @@ class TactileSensorModel:
         if not contact:
             self._load_state[side] = self._gel_load[side] = (0.0, 0.0)
             self._twist_state[side] = self._gel_twist[side] = 0.0
+            self._shear_m[side] = (0.0, 0.0)
             return (0.0, 0.0), 0.0
         fx, fy = float(c.ft[0]), float(c.ft[1])
         sx, sy = self._load_state[side]
@@ -247,6 +260,13 @@ class TactileSensorModel:
         factor *= depth
         return factor.astype(np.float32)
 
+    def _shear_compliance(self, area_m2: float) -> float:
+        """Gel surface displacement per newton of tangential load (m/N) over a contact of ``area_m2``:
+        the thin layer's t / (G A), bounded by the half-space's (2 - nu) / (8 G a) (nu = 0.5)."""
+        c = self.params.gel_shear_compliance_m3_per_n
+        radius = math.sqrt(area_m2 / math.pi)
+        return c * min(1.0 / area_m2, _MINDLIN_FACTOR / (self.params.max_indent_m * radius))
+
     def _render_pad(self, c: PadContact, side: int) -> np.ndarray:
         p, rng = self.params, self._rng
         closest = float(c.gap.min())   # NaN if any gap is NaN
@@ -258,6 +278,7 @@ class TactileSensorModel:
             closest = math.inf
         depth = self._depth(c, closest)
         contact = bool(depth.max() > 0)
+        before = self._gel_load[side]
         ft, tz = self._play(c, side, contact)
         depth = self._tilt(depth, ft, c.fn) if contact else depth
         z = rng.standard_normal(3)   # one draw per frame: gain flicker and the (x, y) jitter
@@ -274,7 +295,12 @@ class TactileSensorModel:
         wgt /= max(float(wgt.max()), 1e-12)
         _, cxp, cyp, _ = self._moments(depth)
         theta = p.twist_compliance_rad_per_nm * tz
-        sx, sy = (f * p.shear_compliance_m_per_n * self.px_per_m for f in ft)
+        # incremental, as in Mindlin-Deresiewicz: contact area that joins after a load change carries
+        # none of it, so tightening the grip at a constant load does not move the gel back
+        compliance = self._shear_compliance(max(int(np.count_nonzero(depth)), 1) * self.cell_area_m2)
+        ox, oy = self._shear_m[side]
+        self._shear_m[side] = (ox + compliance * (ft[0] - before[0]), oy + compliance * (ft[1] - before[1]))
+        sx, sy = (u * self.px_per_m for u in self._shear_m[side])
         u = np.empty((self.ny, self.nx, 2), np.float32)
         ux, uy = u[..., 0], u[..., 1]
         np.multiply(wgt, sx + jx - theta * (self.gpy - cyp), out=ux)

@@ -19,7 +19,7 @@ ERR_CONFIG_TYPE = "TactileConfig.{name}={value!r} must be a finite number"
 # physical and optical properties that differ between gels, cameras and lighting set-ups.
 RANDOMIZED_FIELDS = (
     "indent_gain_m",
-    "shear_compliance_m_per_n",
+    "gel_shear_compliance_m3_per_n",
     "pressure_tilt_m",
     "twist_compliance_rad_per_nm",
     "depth_gain_grey_per_mm",
@@ -65,10 +65,15 @@ class TactileConfig:
     layer, delta ~ F**(2/3) (so the contact radius a ~ sqrt(R delta) ~ F**(1/3))."""
     max_indent_m: float = 0.003
     """Indentation cap (gel thickness), m."""
-    shear_compliance_m_per_n: float = 0.00015
-    """Elastic displacement of the gel surface per newton of tangential load, m/N. Gel physics:
-    u = F_t * t / (G * A); with t = 3 mm (max_indent_m), G = 0.3 MPa (a Shore ~A15 silicone,
-    E ~ 0.9 MPa) and the simulated contact area A ~ 70 mm^2 of a 2.5 N hold this is 0.14 mm/N."""
+    gel_shear_compliance_m3_per_n: float = 1.0e-8
+    """Gel thickness over its shear modulus, t / G (m^3/N). A change dF_t of the tangential load over a
+    contact of area A shears the gel surface by dF_t t / (G A) (a thin bonded layer), at most
+    Mindlin's half-space value dF_t (2 - nu) / (8 G a) with a = sqrt(A / pi) and nu = 0.5 (the layer
+    is no more compliant than an unbounded gel). A is the contact of the frame the load changes
+    in, so a light grip shears further per newton than a firm one, and area that joins later
+    carries none of the earlier load (Mindlin-Deresiewicz). t = 3 mm (max_indent_m), G = 0.3 MPa
+    (a Shore ~A15 silicone, E ~ 0.9 MPa): 1e-8; 0.18 / 0.15 / 0.12 mm/N at the ~36 / 58 / 82 mm^2
+    of a 1.2 / 2.5 / 5 N hold on the soft cup."""
     twist_compliance_rad_per_nm: float = 3.0
     """Elastic rotation of the gel surface per N*m of torque about the gel normal, rad/(N*m)."""
     shear_hysteresis_n: float = 0.06
@@ -165,7 +170,7 @@ class TactileConfig:
                      "texture_full_depth_m", "marker_radius_m"):
             if not getattr(self, name) > 0:
                 bad(f"{name}={getattr(self, name)} must be > 0")
-        for name in ("shear_compliance_m_per_n", "twist_compliance_rad_per_nm", "speckle_contrast_grey",
+        for name in ("gel_shear_compliance_m3_per_n", "twist_compliance_rad_per_nm", "speckle_contrast_grey",
                      "shear_hysteresis_n", "twist_hysteresis_nm", "shear_relaxation_s", "pressure_tilt_m",
                      "depth_gain_grey_per_mm", "depth_saturation_grey", "shading_gain_grey", "texture_contrast_grey",
                      "noise_std_grey", "gain_flicker_std", "jitter_std_m", "marker_spacing_m",
