@@ -42,7 +42,7 @@ DIAGNOSES: tuple[Diagnosis, ...] = (
         "cannot close more than dp_max (4 mm) below p_hold. Once it is there the gripper holds position, the "
         "wall creeps until the pad force has relaxed to the wall's yield force, and the permanent set stops "
         "growing at about dp_max / 2 - (F_yield - F_hold) / k: 1.0-1.2 mm for the cup's spread of yield and "
-        "stiffness (measured 0.86-1.01 mm in config A's five trials, 0.68-0.99 mm in C's). The deformation "
+        "stiffness (measured 0.85-1.01 mm in config A's five trials, 0.67-0.99 mm in C's). The deformation "
         "threshold (1 mm of set) lies inside that band, so A and C deform or not by a few hundredths of a "
         "millimetre. Neither dp_max nor the dent that counts as irreversible is given by the paper; changing "
         "either to reach 0/5 would be fitting the table.",
@@ -51,10 +51,10 @@ DIAGNOSES: tuple[Diagnosis, ...] = (
     Diagnosis(
         "Phase 2: the force ceiling is not overshot",
         ("ablation/fn_peak/B", "ablation/fn_peak/D", "ablation/success/B"),
-        "With force-protect (B, D) the simulated F_n peaks only ~10 % over F_lim (37 vs 34): near F_lim one "
+        "With force-protect (B, D) the simulated F_n peaks only ~10 % over F_lim (37.7 vs 34.0): near F_lim one "
         "anti-slip step (+300 counts) raises F_n by about 4-5, and protect takes it back the next cycle, so "
-        "the pad force stays at 3.0-3.8 N, within 20 % of the wall's yield force, for a cycle at a time "
-        "(permanent set <= 0.007 mm). The paper's B overshoots F_lim by ~55 % (70.4 vs 45) and deforms the "
+        "the pad force stays at 3.1-3.8 N, within 20 % of the wall's yield force, for a cycle at a time "
+        "(permanent set <= 0.006 mm). The paper's B overshoots F_lim by ~55 % (70.4 vs 45) and deforms the "
         "cup; what makes the real F_n jump that far within one or two cycles is not identified.",
         "docs/simulator.md, Limitations (Phase 2)",
     ),
@@ -90,20 +90,33 @@ DIAGNOSES: tuple[Diagnosis, ...] = (
         "The centre of pressure moves only through the imaged shear",
         ("thresholds/theta_c/*", "cross/release_dcy/*", "cross/release_ratio"),
         "MuJoCo's contact points do not move under a press and the wall dents as a whole, so a load decrease "
-        "moves the imaged CoP only through the tactile model's gel shear: release |dC_y| 4.1 px (soft) and "
-        "2.6 px (hard), 3-7x below the paper's, which overlaps the static CoP noise, so theta_c comes from "
+        "moves the imaged CoP only through the tactile model's gel shear: release |dC_y| 4.0 px (soft) and "
+        "2.5 px (hard), 3-7x below the paper's, which overlaps the static CoP noise, so theta_c comes from "
         "the calibration's fallback rule on both cups.",
         "docs/simulator.md, Limitations (contacts, wall)",
     ),
     Diagnosis(
         "No partial slip: a push either sticks or slides",
-        ("separation/push_min/*",),
+        ("separation/push_min/*", "thresholds/theta_s/*"),
         "MuJoCo's friction is point Coulomb friction: the whole contact sticks until the push leaves the "
         "friction cone, then slides. In the fidelity run's calibration recordings the labelled (physically "
-        "slipping) pushes peak at 1.3-2.5 px/frame on the soft cup and 1.5-2.3 on the hard one, with a "
-        "single weaker one each (0.60, 0.99), while pushes that stay inside the cone show the gel's elastic "
-        "shear at 0.13-1.1. The real gel slips from its contact edge inwards first (partial slip), so its "
-        "weakest slips sit just above the noise (0.21 / 0.20).",
+        "slipping) pushes peak at 1.3-2.6 px/frame on the soft cup and 1.5-2.3 on the hard one, with a "
+        "single weaker one each (0.60, 0.87), while pushes that stay inside the cone show the gel's elastic "
+        "shear at 0.13-1.0. The real gel slips from its contact edge inwards first (partial slip), so its "
+        "weakest slips sit just above the noise (0.21 / 0.20). theta_s lies half-way between the static "
+        "ceiling and the weakest slip, which here is a liftoff (0.39 on both cups) instead of a weak push, so it "
+        "comes out at 0.27 on both cups (paper 0.20).",
+        "docs/simulator.md, Limitations (friction)",
+    ),
+    Diagnosis(
+        "Exp. 2: the simulated liftoff is a one-cycle load step",
+        ("exp2/effort_rise/*", "exp2/rise_time/*", "exp2/n_responses/*"),
+        "Under the reflex the simulated cup does not slide at liftoff (slip speed <= 0.03 mm/s): the support "
+        "drops away at 50 mm/s, the weight comes onto the pads within one control cycle, and S_y is the gel's "
+        "elastic shear following that step with its 0.15 s lag, above theta_s for one or two cycles. "
+        "Anti-slip answers 1-2 times (+300 counts each: 480 on average, within 0.13 s). On the robot S_y "
+        "stayed above theta_s for three cycles (1200 -> 2100 in ~0.34 s): a load transfer spread over more "
+        "time (the lift's speed, a micro-slide of the cup) that the paper does not quantify.",
         "docs/simulator.md, Limitations (friction)",
     ),
     Diagnosis(
