@@ -296,7 +296,8 @@ class TactileSensorModel:
         _, cxp, cyp, _ = self._moments(depth)
         theta = p.twist_compliance_rad_per_nm * tz
         # incremental, as in Mindlin-Deresiewicz: contact area that joins after a load change carries
-        # none of it, so tightening the grip at a constant load does not move the gel back
+        # none of it, so tightening the grip at a constant load does not move the gel back. The area
+        # is that of the tilted pressure: cells the tilt unloads carry no shear either
         compliance = self._shear_compliance(max(int(np.count_nonzero(depth)), 1) * self.cell_area_m2)
         ox, oy = self._shear_m[side]
         self._shear_m[side] = (ox + compliance * (ft[0] - before[0]), oy + compliance * (ft[1] - before[1]))
