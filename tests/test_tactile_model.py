@@ -184,7 +184,7 @@ def test_events_peak_clearly_above_the_static_floor(protocol, event):
 def test_slip_moves_the_object_texture_by_the_slip_distance():
     # a kinematic jump of the cup makes the solver report large transient friction, so the elastic
     # shear is switched off here to see the object-fixed texture alone
-    rig = Rig(TactileConfig(gel_shear_compliance_m3_per_n=0.0, twist_compliance_rad_per_nm=0.0))
+    rig = Rig(TactileConfig(gel_shear_compliance_m3_per_n=0.0))
     rig.squeeze(2.0)
     rig.read(2)
     shift_px = 2.0
@@ -224,9 +224,13 @@ def _hanging(squeeze_n: float) -> Rig:
     return rig
 
 
-def _contact_area(rig: Rig, side: int) -> float:
+def _contact_depth(rig: Rig, side: int) -> np.ndarray:
     c = rig.sensor.last_contacts[side]
-    return float(np.count_nonzero(rig.sensor._depth(c, float(c.gap.min())))) * rig.sensor.cell_area_m2
+    return rig.sensor._depth(c, float(c.gap.min()))
+
+
+def _contact_area(rig: Rig, side: int) -> float:
+    return float(np.count_nonzero(_contact_depth(rig, side))) * rig.sensor.cell_area_m2
 
 
 def test_a_light_grip_shears_the_gel_further_per_newton_than_a_firm_one():
@@ -239,9 +243,28 @@ def test_a_light_grip_shears_the_gel_further_per_newton_than_a_firm_one():
             load = rig.sensor._gel_load[side][1]
             assert abs(load) > 0.1  # half of the 1 N weight, through the gel's play
             per_newton.append(rig.sensor.gel_shear_m[side][1] / load)
-            compliance = rig.sensor._shear_compliance(_contact_area(rig, side))
+            depth = _contact_depth(rig, side)
+            _, cx, cy, _ = rig.sensor._moments(depth)
+            compliance = rig.sensor._compliances(depth, cx, cy)[0]
             assert per_newton[-1] == pytest.approx(compliance, rel=0.15)
         assert per_newton[0] > 1.15 * per_newton[1]
+
+
+def test_the_gel_twists_as_mindlin_says_and_a_larger_contact_twists_less():
+    # torsion of a circular contact on an elastic half-space: 3 / (16 G a^3); a disk of cells
+    sensor = TactileSensorModel(build_test_scene()[0], TactileConfig())
+    g = sensor.params.gel_shear_compliance_m3_per_n / sensor.params.max_indent_m   # 1 / G
+    cx, cy = float(sensor.gpx.mean()), float(sensor.gpy.mean())
+    twists = []
+    for radius_m in (0.003, 0.005):
+        r_px = radius_m * sensor.px_per_m
+        disk = (np.hypot(sensor.gpx - cx, sensor.gpy - cy) <= r_px).astype(np.float32)
+        area = np.count_nonzero(disk) * sensor.cell_area_m2
+        _, twist = sensor._compliances(disk, cx, cy)
+        a = math.sqrt(area / math.pi)
+        assert twist == pytest.approx(3.0 * g / (16.0 * a**3), rel=1e-9)  # the half-space bound applies
+        twists.append(twist)
+    assert twists[0] > 4.0 * twists[1]  # ~ a^-3: (5/3)^3 = 4.6
 
 
 def test_tightening_at_a_constant_load_leaves_the_gel_shear():

@@ -51,8 +51,10 @@ WARN_NONFINITE = (
 )
 
 
-_MINDLIN_FACTOR = (2.0 - 0.5) / 8.0
-"""(2 - nu) / 8 of Mindlin's tangential compliance of a circular contact, nu = 0.5 (an elastomer)."""
+# Mindlin's compliances of a circular contact of radius a on an elastic half-space, nu = 0.5 (an
+# elastomer): shear (2 - nu) / (8 G a), twist 3 / (16 G a^3)
+_MINDLIN_SHEAR = (2.0 - 0.5) / 8.0
+_MINDLIN_TWIST = 3.0 / 16.0
 
 
 def _grid_for(pixels: int, requested: int) -> int:
@@ -127,6 +129,7 @@ class TactileSensorModel:
         self._gel_load = [(0.0, 0.0), (0.0, 0.0)]
         self._gel_twist = [0.0, 0.0]
         self._shear_m = [(0.0, 0.0), (0.0, 0.0)]   # per pad, the gel surface's (x, y) displacement
+        self._twist_rad = [0.0, 0.0]                # and its rotation about the gel normal
         self._last_time: float | None = None
         markers = marker_layer(h, w, p.marker_spacing_m * self.px_per_m, p.marker_radius_m * self.px_per_m)
         for _ in range(2):
@@ -149,6 +152,11 @@ class TactileSensorModel:
         """The gel surface's elastic (x, y) displacement on each pad (left, right) after the last
         :meth:`render`, m: the shear the images show, before the twist and the jitter."""
         return self._shear_m[0], self._shear_m[1]
+
+    @property
+    def gel_twist_rad(self) -> tuple[float, float]:
+        """The gel surface's elastic rotation about its normal on each pad (left, right), rad."""
+        return self._twist_rad[0], self._twist_rad[1]
 
     # ------------------------------------------------------------------ rendering
     def render(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
@@ -213,6 +221,7 @@ class TactileSensorModel:
             self._load_state[side] = self._gel_load[side] = (0.0, 0.0)
             self._twist_state[side] = self._gel_twist[side] = 0.0
             self._shear_m[side] = (0.0, 0.0)
+            self._twist_rad[side] = 0.0
             return (0.0, 0.0), 0.0
         fx, fy = float(c.ft[0]), float(c.ft[1])
         sx, sy = self._load_state[side]
@@ -260,12 +269,21 @@ class TactileSensorModel:
         factor *= depth
         return factor.astype(np.float32)
 
-    def _shear_compliance(self, area_m2: float) -> float:
-        """Gel surface displacement per newton of tangential load (m/N) over a contact of ``area_m2``:
-        the thin layer's t / (G A), bounded by the half-space's (2 - nu) / (8 G a) (nu = 0.5)."""
-        c = self.params.gel_shear_compliance_m3_per_n
-        radius = math.sqrt(area_m2 / math.pi)
-        return c * min(1.0 / area_m2, _MINDLIN_FACTOR / (self.params.max_indent_m * radius))
+    def _compliances(self, pressure: np.ndarray, cx: float, cy: float) -> tuple[float, float]:
+        """The gel surface's shear (m/N) and twist (rad/(N*m)) compliance over the contact where
+        ``pressure`` (a depth grid, centroid (cx, cy) in px) is positive: the thin layer's t / (G A)
+        and t / (G J), A its area and J its polar moment, each bounded by the half-space's value for
+        the circle of the same area (the layer is no more compliant than an unbounded gel)."""
+        cells = pressure > 0
+        n = max(int(np.count_nonzero(cells)), 1)
+        area = n * self.cell_area_m2
+        rx = (self.gpx[cells] - cx) / self.px_per_m
+        ry = (self.gpy[cells] - cy) / self.px_per_m
+        polar = (float(rx @ rx + ry @ ry) + n * self.cell_area_m2 / 6.0) * self.cell_area_m2  # + each cell's own
+        c, t = self.params.gel_shear_compliance_m3_per_n, self.params.max_indent_m
+        radius = math.sqrt(area / math.pi)
+        return (c * min(1.0 / area, _MINDLIN_SHEAR / (t * radius)),
+                c * min(1.0 / polar, _MINDLIN_TWIST / (t * radius**3)))
 
     def _render_pad(self, c: PadContact, side: int) -> np.ndarray:
         p, rng = self.params, self._rng
@@ -278,7 +296,7 @@ class TactileSensorModel:
             closest = math.inf
         depth = self._depth(c, closest)
         contact = bool(depth.max() > 0)
-        before = self._gel_load[side]
+        before, twist_before = self._gel_load[side], self._gel_twist[side]
         ft, tz = self._play(c, side, contact)
         depth = self._tilt(depth, ft, c.fn) if contact else depth
         z = rng.standard_normal(3)   # one draw per frame: gain flicker and the (x, y) jitter
@@ -294,14 +312,15 @@ class TactileSensorModel:
         wgt = cv2.GaussianBlur(depth, (0, 0), sigma, borderType=cv2.BORDER_CONSTANT)
         wgt /= max(float(wgt.max()), 1e-12)
         _, cxp, cyp, _ = self._moments(depth)
-        theta = p.twist_compliance_rad_per_nm * tz
         # incremental, as in Mindlin-Deresiewicz: contact area that joins after a load change carries
-        # none of it, so tightening the grip at a constant load does not move the gel back. The area
-        # is that of the tilted pressure: cells the tilt unloads carry no shear either
-        compliance = self._shear_compliance(max(int(np.count_nonzero(depth)), 1) * self.cell_area_m2)
+        # none of it, so tightening the grip at a constant load does not move the gel back. The
+        # contact is that of the tilted pressure: cells the tilt unloads carry no load either
+        shear_c, twist_c = self._compliances(depth, cxp, cyp)
         ox, oy = self._shear_m[side]
-        self._shear_m[side] = (ox + compliance * (ft[0] - before[0]), oy + compliance * (ft[1] - before[1]))
+        self._shear_m[side] = (ox + shear_c * (ft[0] - before[0]), oy + shear_c * (ft[1] - before[1]))
+        self._twist_rad[side] += twist_c * (tz - twist_before)
         sx, sy = (u * self.px_per_m for u in self._shear_m[side])
+        theta = self._twist_rad[side]
         u = np.empty((self.ny, self.nx, 2), np.float32)
         ux, uy = u[..., 0], u[..., 1]
         np.multiply(wgt, sx + jx - theta * (self.gpy - cyp), out=ux)

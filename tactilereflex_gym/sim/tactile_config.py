@@ -21,7 +21,6 @@ RANDOMIZED_FIELDS = (
     "indent_gain_m",
     "gel_shear_compliance_m3_per_n",
     "pressure_tilt_m",
-    "twist_compliance_rad_per_nm",
     "depth_gain_grey_per_mm",
     "depth_saturation_grey",
     "shading_gain_grey",
@@ -69,13 +68,13 @@ class TactileConfig:
     """Gel thickness over its shear modulus, t / G (m^3/N). A change dF_t of the tangential load over a
     contact of area A shears the gel surface by dF_t t / (G A) (a thin bonded layer), at most
     Mindlin's half-space value dF_t (2 - nu) / (8 G a) with a = sqrt(A / pi) and nu = 0.5 (the layer
-    is no more compliant than an unbounded gel). A is the contact of the frame the load changes
-    in, so a light grip shears further per newton than a firm one, and area that joins later
-    carries none of the earlier load (Mindlin-Deresiewicz). t = 3 mm (max_indent_m), G = 0.3 MPa
-    (a Shore ~A15 silicone, E ~ 0.9 MPa): 1e-8; 0.18 / 0.15 / 0.12 mm/N at the ~36 / 58 / 82 mm^2
-    of a 1.2 / 2.5 / 5 N hold on the soft cup."""
-    twist_compliance_rad_per_nm: float = 3.0
-    """Elastic rotation of the gel surface per N*m of torque about the gel normal, rad/(N*m)."""
+    is no more compliant than an unbounded gel); a change dT of the torque about the gel normal
+    twists it by dT t / (G J), J the contact's polar moment, at most Mindlin's 3 dT / (16 G a^3).
+    The contact is that of the frame the load changes in, so a light grip shears and twists
+    further per newton than a firm one, and area that joins later carries none of the earlier load
+    (Mindlin-Deresiewicz). t = 3 mm (max_indent_m), G = 0.3 MPa (a Shore ~A15 silicone, E ~ 0.9
+    MPa): 1e-8; 0.18 / 0.15 / 0.12 mm/N and 16 / 8 / 5 rad/(N*m) at the ~36 / 58 / 82 mm^2 of a
+    1.2 / 2.5 / 5 N hold on the soft cup. 0 disables both."""
     shear_hysteresis_n: float = 0.06
     """Play (backlash) width of the gel's shear response to tangential load, N: load changes smaller
     than this do not move the gel. Models interface micro-adhesion, and keeps the solver's arbitrary
@@ -170,7 +169,7 @@ class TactileConfig:
                      "texture_full_depth_m", "marker_radius_m"):
             if not getattr(self, name) > 0:
                 bad(f"{name}={getattr(self, name)} must be > 0")
-        for name in ("gel_shear_compliance_m3_per_n", "twist_compliance_rad_per_nm", "speckle_contrast_grey",
+        for name in ("gel_shear_compliance_m3_per_n", "speckle_contrast_grey",
                      "shear_hysteresis_n", "twist_hysteresis_nm", "shear_relaxation_s", "pressure_tilt_m",
                      "depth_gain_grey_per_mm", "depth_saturation_grey", "shading_gain_grey", "texture_contrast_grey",
                      "noise_std_grey", "gain_flicker_std", "jitter_std_m", "marker_spacing_m",
