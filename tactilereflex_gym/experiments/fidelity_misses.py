@@ -101,8 +101,8 @@ DIAGNOSES: tuple[Diagnosis, ...] = (
         "MuJoCo's friction is point Coulomb friction: the whole contact sticks until the push leaves the "
         "friction cone, then slides. In the fidelity run's calibration recordings the labelled (physically "
         "slipping) pushes peak at 1.3-2.6 px/frame on the soft cup and 1.5-2.3 on the hard one, with a "
-        "single weaker one each (0.60, 0.87), while pushes that stay inside the cone show the gel's elastic "
-        "shear at 0.13-1.0. The real gel slips from its contact edge inwards first (partial slip), so its "
+        "single weaker one each (0.58, 0.87), while pushes that stay inside the cone show the gel's elastic "
+        "shear at 0.14-1.0. The real gel slips from its contact edge inwards first (partial slip), so its "
         "weakest slips sit just above the noise (0.21 / 0.20). theta_s lies half-way between the static "
         "ceiling and the weakest slip, which here is a liftoff (0.39 on both cups) instead of a weak push, so it "
         "comes out at 0.27 on both cups (paper 0.20).",
