@@ -203,20 +203,19 @@ def markdown(rows: Sequence[ScoreRow], header: str = "") -> str:
 
 def _misses(rows: Sequence[ScoreRow]) -> list[str]:
     """The section that explains the out rows: each diagnosis with its rows, then the undiagnosed."""
-    out = [r for r in rows if r.verdict == OUT]
+    out = [(r.ref.key, r.diagnosis) for r in rows if r.verdict == OUT]
     if not out:
         return []
+    rest = [k for k, d in out if d is None]
     lines = ["## Why the misses miss", "",
-             f"{sum(r.diagnosis is not None for r in out)} of the {len(out)} misses have a measured cause "
+             f"{len(out) - len(rest)} of the {len(out)} misses have a measured cause "
              "(`experiments/fidelity_misses.py`); the rest are not diagnosed yet.", ""]
-    for d in DIAGNOSES:
-        mine = [r for r in out if r.diagnosis is d]
-        if mine:
-            keys = ", ".join(f"`{r.ref.key}`" for r in mine)
-            lines += [f"**{d.name}** ({keys}). {d.text} ({d.docs})", ""]
-    rest = [r for r in out if r.diagnosis is None]
+    for diag in DIAGNOSES:
+        keys = [k for k, d in out if d is diag]
+        if keys:
+            lines += [f"**{diag.name}** ({', '.join(f'`{k}`' for k in keys)}). {diag.text} ({diag.docs})", ""]
     if rest:
-        lines += ["**Not diagnosed yet:** " + ", ".join(f"`{r.ref.key}`" for r in rest) + ".", ""]
+        lines += ["**Not diagnosed yet:** " + ", ".join(f"`{k}`" for k in rest) + ".", ""]
     return lines
 
 
