@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import warnings
 
@@ -10,7 +11,13 @@ import numpy as np
 import pytest
 
 from tactilereflex_gym.reflex import ReflexParams, TactileProxies
-from tactilereflex_gym.sim.tactile import ERR_RNG, WARN_NONFINITE, TactileConfig, TactileSensorModel
+from tactilereflex_gym.sim.tactile import (
+    ERR_RNG,
+    WARN_NONFINITE,
+    TactileConfig,
+    TactileSensorModel,
+    partial_slip_factor,
+)
 from tactilereflex_gym.sim.tactile_config import ERR_CONFIG, ERR_CONFIG_TYPE
 from tactilereflex_gym.sim.tactile_contact import ERR_MISSING_NAME, PadContact
 from tactilereflex_gym.sim.tactile_testscene import build_test_scene
@@ -250,6 +257,39 @@ def test_a_light_grip_shears_the_gel_further_per_newton_than_a_firm_one():
         assert per_newton[0] > 1.15 * per_newton[1]
 
 
+def _stuck(**changes) -> TactileConfig:
+    return dataclasses.replace(TactileConfig(), partial_slip=False, **changes)
+
+
+def test_partial_slip_follows_mindlin_deresiewicz_first_loading():
+    # delta(q) = 1.5 delta_0 [1 - (1 - q)^(2/3)]: the secant over a step integrates it exactly
+    assert partial_slip_factor(0.0, 1e-6) == pytest.approx(1.0, rel=1e-5)
+    assert partial_slip_factor(0.0, 1.0) == pytest.approx(1.5)
+    steps = np.linspace(0.0, 0.9, 10)
+    total = sum(partial_slip_factor(a, b) * (b - a) for a, b in zip(steps[:-1], steps[1:], strict=True))
+    assert total == pytest.approx(1.5 * (1.0 - 0.1 ** (2.0 / 3.0)), rel=1e-9)
+    assert partial_slip_factor(0.9, 0.95) > 2.0   # the slip annulus grows fastest near the limit
+    assert partial_slip_factor(0.6, 0.3) == 1.0   # unloading is elastic
+
+
+def test_a_weight_near_the_friction_limit_shears_the_gel_further_than_a_stuck_contact():
+    # the same 1 N weight on a grip that holds it with little margin (0.8 * 2 * 0.75 N = 1.2 N of
+    # friction): the gel slips from its contact edge inwards and shows more shear per newton than
+    # the stuck compliance; a firm grip's contact stays far from its limit and does not
+    for squeeze, more in ((0.75, 1.25), (4.0, 1.0)):
+        shear = []
+        for config in (TactileConfig(), _stuck()):
+            rig = Rig(config, mass=0.1)
+            rig.squeeze(squeeze)
+            rig.remove_support()
+            rig.read(12)
+            shear.append(abs(rig.sensor.gel_shear_m[0][1]) + abs(rig.sensor.gel_shear_m[1][1]))
+        if more > 1.0:
+            assert shear[0] > more * shear[1]
+        else:
+            assert shear[0] == pytest.approx(shear[1], rel=0.05)
+
+
 def test_the_gel_twists_as_mindlin_says_and_a_larger_contact_twists_less():
     # torsion of a circular contact on an elastic half-space: 3 / (16 G a^3); a disk of cells
     sensor = TactileSensorModel(build_test_scene()[0], TactileConfig())
@@ -260,7 +300,7 @@ def test_the_gel_twists_as_mindlin_says_and_a_larger_contact_twists_less():
         r_px = radius_m * sensor.px_per_m
         disk = (np.hypot(sensor.gpx - cx, sensor.gpy - cy) <= r_px).astype(np.float32)
         area = np.count_nonzero(disk) * sensor.cell_area_m2
-        _, twist = sensor._compliances(disk, cx, cy)
+        _, twist, _ = sensor._compliances(disk, cx, cy)
         a = math.sqrt(area / math.pi)
         assert twist == pytest.approx(3.0 * g / (16.0 * a**3), rel=1e-9)  # the half-space bound applies
         twists.append(twist)

@@ -55,6 +55,39 @@ WARN_NONFINITE = (
 # elastomer): shear (2 - nu) / (8 G a), twist 3 / (16 G a^3)
 _MINDLIN_SHEAR = (2.0 - 0.5) / 8.0
 _MINDLIN_TWIST = 3.0 / 16.0
+# torsional friction limit of a Hertzian contact of radius a: T = mu P (3 pi / 16) a
+_HERTZ_TORSION_LEVER = 3.0 * math.pi / 16.0
+
+
+def _load_ratio(c: PadContact, radius: float) -> float:
+    """How close the pad's contact is to sliding, 0-1: the ellipsoidal limit surface of a soft
+    finger, |(F_t / (mu F_n), T / (mu F_n r_t))| with the torsional lever r_t = 3 pi a / 16 of a
+    Hertzian contact of radius a (Howe and Cutkosky 1996)."""
+    limit = c.friction * c.fn
+    if not limit > 0.0:
+        return 0.0
+    q = math.hypot(float(c.ft[0]), float(c.ft[1])) / limit
+    t = abs(c.tz) / (limit * _HERTZ_TORSION_LEVER * max(radius, 1e-6))
+    return min(math.hypot(q, t), 1.0)
+
+
+def partial_slip_factor(ratio_before: float, ratio_after: float) -> float:
+    """Mindlin-Deresiewicz partial slip: the secant compliance of a load step that brings the contact
+    from ``ratio_before`` to ``ratio_after`` of its friction limit, relative to the fully stuck
+    (initial) compliance; 1 when the contact moves away from its limit (unloading is elastic).
+
+    On first loading the stuck centre shrinks as the slip annulus grows, and the displacement
+    follows delta = (3 / 2) delta_0 [1 - (1 - q)^(2/3)] (q = Q / (mu P); Johnson, Contact Mechanics,
+    eq. 7.42): the tangent compliance is (1 - q)^(-1/3) times the stuck one, unbounded at the limit,
+    so a secant over the step keeps a step that ends on the limit finite.
+    """
+    q0 = min(max(ratio_before, 0.0), 1.0)
+    q1 = min(max(ratio_after, 0.0), 1.0)
+    if q1 <= q0:
+        return 1.0
+    if q1 - q0 < 1e-9:
+        return (1.0 - q1) ** (-1.0 / 3.0) if q1 < 1.0 else 1.0
+    return 1.5 * ((1.0 - q0) ** (2.0 / 3.0) - (1.0 - q1) ** (2.0 / 3.0)) / (q1 - q0)
 
 
 def _grid_for(pixels: int, requested: int) -> int:
@@ -130,6 +163,7 @@ class TactileSensorModel:
         self._gel_twist = [0.0, 0.0]
         self._shear_m = [(0.0, 0.0), (0.0, 0.0)]   # per pad, the gel surface's (x, y) displacement
         self._twist_rad = [0.0, 0.0]                # and its rotation about the gel normal
+        self._load_ratio = [0.0, 0.0]               # how close each contact was to sliding
         self._last_time: float | None = None
         markers = marker_layer(h, w, p.marker_spacing_m * self.px_per_m, p.marker_radius_m * self.px_per_m)
         for _ in range(2):
@@ -222,6 +256,7 @@ class TactileSensorModel:
             self._twist_state[side] = self._gel_twist[side] = 0.0
             self._shear_m[side] = (0.0, 0.0)
             self._twist_rad[side] = 0.0
+            self._load_ratio[side] = 0.0
             return (0.0, 0.0), 0.0
         fx, fy = float(c.ft[0]), float(c.ft[1])
         sx, sy = self._load_state[side]
@@ -269,11 +304,12 @@ class TactileSensorModel:
         factor *= depth
         return factor.astype(np.float32)
 
-    def _compliances(self, pressure: np.ndarray, cx: float, cy: float) -> tuple[float, float]:
+    def _compliances(self, pressure: np.ndarray, cx: float, cy: float) -> tuple[float, float, float]:
         """The gel surface's shear (m/N) and twist (rad/(N*m)) compliance over the contact where
         ``pressure`` (a depth grid, centroid (cx, cy) in px) is positive: the thin layer's t / (G A)
         and t / (G J), A its area and J its polar moment, each bounded by the half-space's value for
-        the circle of the same area (the layer is no more compliant than an unbounded gel)."""
+        the circle of the same area (the layer is no more compliant than an unbounded gel); and that
+        circle's radius (m)."""
         cells = pressure > 0
         n = max(int(np.count_nonzero(cells)), 1)
         area = n * self.cell_area_m2
@@ -283,7 +319,7 @@ class TactileSensorModel:
         c, t = self.params.gel_shear_compliance_m3_per_n, self.params.max_indent_m
         radius = math.sqrt(area / math.pi)
         return (c * min(1.0 / area, _MINDLIN_SHEAR / (t * radius)),
-                c * min(1.0 / polar, _MINDLIN_TWIST / (t * radius**3)))
+                c * min(1.0 / polar, _MINDLIN_TWIST / (t * radius**3)), radius)
 
     def _render_pad(self, c: PadContact, side: int) -> np.ndarray:
         p, rng = self.params, self._rng
@@ -315,7 +351,12 @@ class TactileSensorModel:
         # incremental, as in Mindlin-Deresiewicz: contact area that joins after a load change carries
         # none of it, so tightening the grip at a constant load does not move the gel back. The
         # contact is that of the tilted pressure: cells the tilt unloads carry no load either
-        shear_c, twist_c = self._compliances(depth, cxp, cyp)
+        shear_c, twist_c, radius = self._compliances(depth, cxp, cyp)
+        if p.partial_slip:
+            ratio = _load_ratio(c, radius)
+            slip = partial_slip_factor(self._load_ratio[side], ratio)
+            shear_c, twist_c = shear_c * slip, twist_c * slip
+            self._load_ratio[side] = ratio
         ox, oy = self._shear_m[side]
         self._shear_m[side] = (ox + shear_c * (ft[0] - before[0]), oy + shear_c * (ft[1] - before[1]))
         self._twist_rad[side] += twist_c * (tz - twist_before)

@@ -75,6 +75,13 @@ class TactileConfig:
     (Mindlin-Deresiewicz). t = 3 mm (max_indent_m), G = 0.3 MPa (a Shore ~A15 silicone, E ~ 0.9
     MPa): 1e-8; 0.18 / 0.15 / 0.12 mm/N and 16 / 8 / 5 rad/(N*m) at the ~36 / 58 / 82 mm^2 of a
     1.2 / 2.5 / 5 N hold on the soft cup. 0 disables both."""
+    partial_slip: bool = True
+    """Mindlin-Deresiewicz partial slip: a load step that brings a contact closer to its friction
+    limit (MuJoCo's elliptic cone, ``PadContact.load_ratio``) shears and twists the gel by the
+    secant compliance of the first-loading curve, up to 1.5x the stuck compliance for a step from
+    zero to the limit and without bound for small steps near it; steps away from it are elastic.
+    MuJoCo's point contacts stick or slide as a whole; a gel contact slips from its edge inwards
+    first, and this is the displacement that slip annulus adds (False: the stuck compliance only)."""
     shear_hysteresis_n: float = 0.06
     """Play (backlash) width of the gel's shear response to tangential load, N: load changes smaller
     than this do not move the gel. Models interface micro-adhesion, and keeps the solver's arbitrary

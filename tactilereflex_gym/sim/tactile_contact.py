@@ -49,6 +49,8 @@ class PadContact:
     """(rows, cols) distance from gel surface to object surface along the normal, m (inf: no object)."""
     surf: np.ndarray
     """(rows, cols, 2) object-surface coordinates of each ray hit, m (NaN where no hit)."""
+    friction: float = 0.0
+    """Sliding friction coefficient of the pad-object contact (normal-force-weighted over its points)."""
 
 
 class PadContactProbe:
@@ -98,12 +100,12 @@ class PadContactProbe:
         m, pad = self.model, self.pad_ids[side]
         ncon = data.ncon
         if ncon == 0:
-            return 0.0, np.zeros(2), 0.0
+            return 0.0, np.zeros(2), 0.0, 0.0
         g = data.contact.geom[:ncon]
         sel = np.nonzero(((g[:, 0] == pad) & self.object_geom[g[:, 1]])
                          | ((g[:, 1] == pad) & self.object_geom[g[:, 0]]))[0]
         if sel.size == 0:
-            return 0.0, np.zeros(2), 0.0
+            return 0.0, np.zeros(2), 0.0, 0.0
         # gathered once: indexing data.contact[i] builds a struct wrapper per contact
         con = data.contact
         frames = con.frame[sel].reshape(-1, 3, 3)
@@ -121,14 +123,15 @@ class PadContactProbe:
         fn_each = np.maximum(-f[:, 2], 0.0)    # the object pushes the gel towards -z
         fn = float(fn_each.sum())
         if fn <= 0.0 or not math.isfinite(fn):
-            return 0.0, np.zeros(2), 0.0
+            return 0.0, np.zeros(2), 0.0, 0.0
         centre = (fn_each[:, None] * p).sum(0) / fn
         r = p - centre
         tz = float((r[:, 0] * f[:, 1] - r[:, 1] * f[:, 0]).sum() + tq[:, 2].sum())
         ft = f[:, :2].sum(0)
         if not (math.isfinite(ft[0]) and math.isfinite(ft[1]) and math.isfinite(tz)):
-            return 0.0, np.zeros(2), 0.0
-        return fn, ft, tz
+            return 0.0, np.zeros(2), 0.0, 0.0
+        mu = float(fn_each @ con.friction[sel, 0]) / fn
+        return fn, ft, tz, mu
 
     # ------------------------------------------------------------------ geometry
     def _pad(self, data: mujoco.MjData, side: int) -> PadContact:
@@ -136,7 +139,7 @@ class PadContactProbe:
         sid = self.site_ids[side]
         pos = data.site_xpos[sid].copy()
         rot = data.site_xmat[sid].reshape(3, 3).copy()   # columns: site axes in world
-        fn, ft, tz = self._loads(data, side, pos, rot)
+        fn, ft, tz, mu = self._loads(data, side, pos, rot)
 
         pnt = pos - rot[:, 2] * self.h
         vec = self.vec_site @ rot.T
@@ -154,7 +157,7 @@ class PadContactProbe:
             points = pnt + dist.take(hit)[:, None] * vec.take(hit, axis=0)
             self._surface_coords(data, geomid.take(hit), points, rot[:, 2], surf, hit)
         return PadContact(fn=fn, ft=ft, tz=tz, gap=gap.reshape(self.ny, self.nx),
-                          surf=surf.reshape(self.ny, self.nx, 2))
+                          surf=surf.reshape(self.ny, self.nx, 2), friction=mu)
 
     def _surface_coords(self, data: mujoco.MjData, geoms: np.ndarray, points: np.ndarray,
                         normal: np.ndarray, surf: np.ndarray, rows: np.ndarray) -> None:
