@@ -276,7 +276,7 @@ def test_a_weight_near_the_friction_limit_shears_the_gel_further_than_a_stuck_co
     # the same 1 N weight on a grip that holds it with little margin (0.8 * 2 * 0.75 N = 1.2 N of
     # friction): the gel slips from its contact edge inwards and shows more shear per newton than
     # the stuck compliance; a firm grip's contact stays far from its limit and does not
-    for squeeze, more in ((0.75, 1.25), (4.0, 1.0)):
+    for squeeze, more, use in ((0.75, 1.25, (0.7, 1.0)), (4.0, 1.0, (0.1, 0.25))):
         shear = []
         for config in (TactileConfig(), _stuck()):
             rig = Rig(config, mass=0.1)
@@ -284,6 +284,7 @@ def test_a_weight_near_the_friction_limit_shears_the_gel_further_than_a_stuck_co
             rig.remove_support()
             rig.read(12)
             shear.append(abs(rig.sensor.gel_shear_m[0][1]) + abs(rig.sensor.gel_shear_m[1][1]))
+            assert all(use[0] < u < use[1] for u in rig.sensor.friction_use)  # 0.5 N per pad / (0.8 F_n)
         if more > 1.0:
             assert shear[0] > more * shear[1]
         else:

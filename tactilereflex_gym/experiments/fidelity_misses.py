@@ -42,7 +42,7 @@ DIAGNOSES: tuple[Diagnosis, ...] = (
         "cannot close more than dp_max (4 mm) below p_hold. Once it is there the gripper holds position, the "
         "wall creeps until the pad force has relaxed to the wall's yield force, and the permanent set stops "
         "growing at about dp_max / 2 - (F_yield - F_hold) / k: 1.0-1.2 mm for the cup's spread of yield and "
-        "stiffness (measured 0.85-1.01 mm in config A's five trials, 0.67-0.99 mm in C's). The deformation "
+        "stiffness (measured 0.85-1.01 mm in config A's five trials, 0.67-1.01 mm in C's). The deformation "
         "threshold (1 mm of set) lies inside that band, so A and C deform or not by a few hundredths of a "
         "millimetre. Neither dp_max nor the dent that counts as irreversible is given by the paper; changing "
         "either to reach 0/5 would be fitting the table.",
@@ -61,8 +61,8 @@ DIAGNOSES: tuple[Diagnosis, ...] = (
     Diagnosis(
         "Phase 2: one off-centre cup pivots out under the rim press",
         ("ablation/drops",),
-        "Both drops are the same seed, under B and D: force-protect has backed the effort off to 1500 "
-        "during the rim press, anti-slip has raised it again to 3000, and the cup pivots about the closing "
+        "Both drops are the same seed, under B and D: anti-slip has raised the effort to 3000 during the rim "
+        "press, force-protect backs it off to 1700 within four cycles, and the cup pivots about the closing "
         "axis from 0 to 48 deg within one 83 ms cycle and falls. The rigid flat crest gives almost no "
         "friction couple against that pivot; a prototype conforming crest (hinge at the gel's back) held "
         "this cup, one hinged at the contact face did not (neither is in the code).",
@@ -79,12 +79,26 @@ DIAGNOSES: tuple[Diagnosis, ...] = (
     ),
     Diagnosis(
         "Two identical sensors",
-        ("cross/fn_lr/*", "cross/area_lr/*", "pour/lr_peak/*"),
+        ("cross/fn_lr/*", "cross/area_lr/*", "pour/lr_peak/*", "thresholds/f_lim/hard"),
         "The simulated sensors differ only by the drawn grasp geometry and exposure: 1.2-1.3x in F_n and "
         "1.15x in contact area within a trial (paper 3-10x and 2-8x). No geometry within a cup's and a "
         "placement's tolerances gives more on the crowned gel; the tactile model has no per-unit difference "
-        "between two hand-made sensors (gel thickness, LED, camera), the likelier cause.",
+        "between two hand-made sensors (gel thickness, LED, camera), the likelier cause. F_lim, P99.9 of the "
+        "static F_n of both sensors, takes the dominant sensor's tail: the paper's hard-cup static F_n spans "
+        "18-89 across trials and sensors and its F_lim is 100, the simulated one spans 41-61 and its P99.9 is "
+        "63 (1.27x the mean).",
         "docs/simulator.md, Limitations (L/R asymmetry)",
+    ),
+    Diagnosis(
+        "F_n per newton barely depends on the wall",
+        ("cross/fn_ratio",),
+        "At the same pad force the simulated F_n differs by only 1.2x between the cups (2.5 N: soft 26.0, hard "
+        "30.9; benchmarks/tactile_fn_response.py): the imaged indentation is set by the force (delta = k F^(2/3)) "
+        "and the walls' shapes, not by their local stiffness, and the scorecard's 1.9x comes from the hold "
+        "efforts (4000 vs 2500 counts: 3.9 vs 2.5 N). A real thin wall also dents locally under the gel's crest "
+        "and spreads the same force over a wider, shallower imprint, which lowers the soft cup's intensity per "
+        "newton (paper 3-4x); the simulated wall is a rigid patch on a spring.",
+        "docs/simulator.md, Limitations (contacts, wall)",
     ),
     Diagnosis(
         "The centre of pressure moves only through the imaged shear",
@@ -96,17 +110,29 @@ DIAGNOSES: tuple[Diagnosis, ...] = (
         "docs/simulator.md, Limitations (contacts, wall)",
     ),
     Diagnosis(
-        "No partial slip: a push either sticks or slides",
-        ("separation/push_min/*", "thresholds/theta_s/*"),
-        "MuJoCo's friction is point Coulomb friction: the whole contact sticks until the push leaves the "
-        "friction cone, then slides. In the fidelity run's calibration recordings the labelled (physically "
-        "slipping) pushes peak at 1.3-2.6 px/frame on the soft cup and 1.5-2.3 on the hard one, with a "
-        "single weaker one each (0.58, 0.87), while pushes that stay inside the cone show the gel's elastic "
-        "shear at 0.14-1.0. The real gel slips from its contact edge inwards first (partial slip), so its "
-        "weakest slips sit just above the noise (0.21 / 0.20). theta_s lies half-way between the static "
-        "ceiling and the weakest slip, which here is a liftoff (0.39 on both cups) instead of a weak push, so it "
-        "comes out at 0.27 on both cups (paper 0.20).",
+        "A push that slips slides the cup as a whole",
+        ("separation/push_min/*", "thresholds/theta_s/*", "exp3/push_max/*"),
+        "MuJoCo's friction is point Coulomb friction: the contact sticks until the push leaves the friction "
+        "cone, then the cup slides at the push's speed. The tactile model adds the gel shear that partial slip "
+        "gives before that (Mindlin-Deresiewicz: up to 1.5x the stuck compliance near the limit), but it "
+        "cannot make the physics creep. In the fidelity run's calibration recordings the labelled (physically "
+        "slipping) pushes peak at 1.4-2.6 px/frame on the soft cup and 1.5-2.3 on the hard one, with a single "
+        "weaker one each (0.60, 0.94), while pushes that stay inside the cone peak at 0.16-1.0. The real gel's "
+        "weakest slips sit just above the noise (0.21 / 0.20) and its strongest hard-cup push at 1.45: slow, "
+        "partial slides. theta_s lies half-way between the static ceiling and the weakest slip, which here is a "
+        "liftoff (0.39 / 0.40) instead of a weak push, so it comes out at 0.27 on both cups (paper 0.20).",
         "docs/simulator.md, Limitations (friction)",
+    ),
+    Diagnosis(
+        "The false alarms are the tail of a push",
+        ("exp2/fpr/*",),
+        "Every static-hold alarm (S_y >= theta_s on a quiet frame outside a slip event) in the fidelity run's "
+        "calibration recordings is on an unlabelled frame right after a push: 26 of the soft cup's 29 and 14 "
+        "of the hard cup's 15 within 1-3 frames (0.08-0.25 s) of the push's end, the rest 15 frames after it. "
+        "The gel is still relaxing from the push there (its 0.15 s viscoelastic lag) while the protocol's "
+        "labels already call the hold quiet; the paper's FPR is over its static holds, which do not follow "
+        "a push.",
+        "docs/calibration.md",
     ),
     Diagnosis(
         "Exp. 2: the simulated liftoff is a one-cycle load step",
@@ -118,6 +144,39 @@ DIAGNOSES: tuple[Diagnosis, ...] = (
         "stayed above theta_s for three cycles (1200 -> 2100 in ~0.34 s): a load transfer spread over more "
         "time (the lift's speed, a micro-slide of the cup) that the paper does not quantify.",
         "docs/simulator.md, Limitations (friction)",
+    ),
+    Diagnosis(
+        "The reflex holds the pour far inside the friction limit",
+        ("pour/slip_pct/*/reflex", "pour/effort_range/*/reflex", "pour/sy_peak/*/reflex", "pour/reflex_effort_max"),
+        "benchmarks/pour_friction_margin.py reads each pad's friction use, |(F_t / (mu F_n), T / (mu F_n r_t))| "
+        "(1 = sliding), on the execution frames of the shipped pour (shipped soft calibration, seeds 0-4). After "
+        "its few raises (+1320 / +1880 counts at 45 / 90 ml) the reflex holds the 45 ml cup at a median friction "
+        "use of 0.14 (P90 0.52, at the limit in 1 % of the frames) and the 90 ml cup at 0.39 (at the limit in "
+        "11 %), and S_y crosses theta_s in about as many frames as the contact is at its limit (2 % and 16 %). "
+        "Frozen at e_grasp the same cups sit at 0.64-0.69, at the limit in 32-35 % of the frames. On the robot "
+        "the reflex raised the effort to 4200-5000 counts and the cup still slipped in 35-42 % of the frames, "
+        "as often as the simulated cup frozen at 1200-1800: per count of effort the real grip held several "
+        "times less. What sets that (the effort-to-force transmission, EFFORT_TO_FORCE = 1e-3 N/count here; "
+        "the gel's friction on a wet paper cup, 0.8 here; the contact's torsional lever) is not in the paper, "
+        "and choosing it to match these rows would be fitting them.",
+        "docs/simulator.md, Limitations (pour grip margin)",
+    ),
+    Diagnosis(
+        "The frozen cup pivots in one burst",
+        ("pour/sy_peak/*/frozen", "pour/slip_pct/90ml/frozen", "pour/success/90ml/frozen", "pour/fisher",
+         "pour/fn_min/*/frozen"),
+        "Frozen at e_grasp the simulated cup does not move for the first ~6.5 s of the execution, while the "
+        "tilt's torque builds up inside the contact's friction limit, then pivots within about 2 s (10 deg to "
+        "90 % of its final 59-99 deg, at up to 33-199 deg/s) and hangs still once its centre of mass is under "
+        "the grip. That burst gives S_y peaks of 3.0-6.3 px/frame (paper 2.5 / 3.4) but slip in only 28-37 % "
+        "of the frames (paper 42 / 63 %). At 90 ml three of the five cups, whose shared 2 s stabilisation had "
+        "raised the effort from 1200 to 1800 (the heavier cup's liftoff fires anti-slip twice), pour 10-24 ml "
+        "into the target before the mouth turns away, which counts as water entering the target (paper 0/5: "
+        "the cup 'continuously slid within the gripper'). The pivot turns the cup about the axis through both "
+        "pads, so both stay loaded: the weaker pad's lowest F_n averages 1.7 / 7.0 (paper 0.18 / 0.33, where "
+        "the sliding cup nearly left one fingertip). A real gel creeps and slips partially before it slides, "
+        "so the real cup drifts from the start of the tilt; the simulated contact does not creep.",
+        "docs/simulator.md, Limitations (frozen pour)",
     ),
     Diagnosis(
         "F_stop is a one-frame lottery",

@@ -8,14 +8,15 @@
    ``max(0, delta - (gap - min gap))`` (force-driven, so it does not depend on solver penetration);
 3. brightness = gel background (speckle, optional markers) + depth brightness + directional shading
    + the object's surface texture where the gel is pressed, all warped by the gel's elastic shear
-   (tangential load and twist); the texture is sampled at object-surface coordinates, so slip moves
+   (tangential load and twist, with partial slip near the friction limit); the texture is sampled at object-surface coordinates, so slip moves
    image content even at constant load;
 4. vignetting, the camera's exposure (per sensor and episode), per-frame gain flicker and jitter,
    Gaussian pixel noise; uint8.
 
 The images are a pure function of the MuJoCo states rendered since :meth:`reset` and of the seed
 given to it: the only memory is the gel's shear state (play hysteresis and viscoelastic lag,
-advanced by ``data.time``), besides the seeded noise stream.
+advanced by ``data.time``, and each contact's friction use for partial slip), besides the seeded
+noise stream.
 Parameters: :class:`~tactilereflex_gym.sim.tactile_config.TactileConfig` (units documented there).
 """
 
@@ -188,6 +189,12 @@ class TactileSensorModel:
         return self._shear_m[0], self._shear_m[1]
 
     @property
+    def friction_use(self) -> tuple[float, float]:
+        """How close each pad's contact (left, right) was to sliding at the last :meth:`render`, 0-1:
+        the soft-finger limit surface's load ratio (0 without contact, 1 sliding)."""
+        return self._load_ratio[0], self._load_ratio[1]
+
+    @property
     def gel_twist_rad(self) -> tuple[float, float]:
         """The gel surface's elastic rotation about its normal on each pad (left, right), rad."""
         return self._twist_rad[0], self._twist_rad[1]
@@ -352,11 +359,11 @@ class TactileSensorModel:
         # none of it, so tightening the grip at a constant load does not move the gel back. The
         # contact is that of the tilted pressure: cells the tilt unloads carry no load either
         shear_c, twist_c, radius = self._compliances(depth, cxp, cyp)
+        ratio = _load_ratio(c, radius)
         if p.partial_slip:
-            ratio = _load_ratio(c, radius)
             slip = partial_slip_factor(self._load_ratio[side], ratio)
             shear_c, twist_c = shear_c * slip, twist_c * slip
-            self._load_ratio[side] = ratio
+        self._load_ratio[side] = ratio
         ox, oy = self._shear_m[side]
         self._shear_m[side] = (ox + shear_c * (ft[0] - before[0]), oy + shear_c * (ft[1] - before[1]))
         self._twist_rad[side] += twist_c * (tz - twist_before)
