@@ -257,8 +257,8 @@ def test_a_light_grip_shears_the_gel_further_per_newton_than_a_firm_one():
         assert per_newton[0] > 1.15 * per_newton[1]
 
 
-def _stuck(**changes) -> TactileConfig:
-    return dataclasses.replace(TactileConfig(), partial_slip=False, **changes)
+def _stuck() -> TactileConfig:
+    return dataclasses.replace(TactileConfig(), partial_slip=False)
 
 
 def test_partial_slip_follows_mindlin_deresiewicz_first_loading():

@@ -8,8 +8,8 @@
    ``max(0, delta - (gap - min gap))`` (force-driven, so it does not depend on solver penetration);
 3. brightness = gel background (speckle, optional markers) + depth brightness + directional shading
    + the object's surface texture where the gel is pressed, all warped by the gel's elastic shear
-   (tangential load and twist, with partial slip near the friction limit); the texture is sampled at object-surface coordinates, so slip moves
-   image content even at constant load;
+   (tangential load and twist, with partial slip near the friction limit); the texture is sampled
+   at object-surface coordinates, so slip moves image content even at constant load;
 4. vignetting, the camera's exposure (per sensor and episode), per-frame gain flicker and jitter,
    Gaussian pixel noise; uint8.
 

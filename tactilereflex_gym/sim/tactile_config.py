@@ -77,9 +77,10 @@ class TactileConfig:
     1.2 / 2.5 / 5 N hold on the soft cup. 0 disables both."""
     partial_slip: bool = True
     """Mindlin-Deresiewicz partial slip: a load step that brings a contact closer to its friction
-    limit (MuJoCo's elliptic cone, ``PadContact.load_ratio``) shears and twists the gel by the
-    secant compliance of the first-loading curve, up to 1.5x the stuck compliance for a step from
-    zero to the limit and without bound for small steps near it; steps away from it are elastic.
+    limit (the soft-finger limit surface of mu F_n and the contact's torsional lever,
+    ``TactileSensorModel.friction_use``) shears and twists the gel by the secant compliance of the
+    first-loading curve, up to 1.5x the stuck compliance for a step from zero to the limit and
+    without bound for small steps near it; steps away from it are elastic.
     MuJoCo's point contacts stick or slide as a whole; a gel contact slips from its edge inwards
     first, and this is the displacement that slip annulus adds (False: the stuck compliance only)."""
     shear_hysteresis_n: float = 0.06
