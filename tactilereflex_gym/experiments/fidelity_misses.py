@@ -162,6 +162,19 @@ DIAGNOSES: tuple[Diagnosis, ...] = (
         "docs/simulator.md, Limitations (pour grip margin)",
     ),
     Diagnosis(
+        "At 90 ml the reflex's grip passes F_lim",
+        ("pour/protect_trials/90ml",),
+        "The simulated F_n follows the effort through the pour as in a static hold (26 at 2500 counts, 39 at "
+        "4000; benchmarks/tactile_fn_response.py). At 45 ml the reflex needs 2100-2700 counts, F_n peaks at "
+        "23-33 and protect stays silent (paper 0/5); at 90 ml it needs 3200-3600, where F_n peaks at 35-40 "
+        "against F_lim = 34, so protect fires in every pour: 4-5 times in the two that stay upright, 29-52 "
+        "times in the three that pivot (the saw-tooth against anti-slip). The robot's reflex reached "
+        "4200-5000 counts with protect in one of five 90 ml pours, although its Phase 2 grip read F_n 63 at "
+        "e_max against its F_lim of 45: its F_n during the pour stayed below what the same effort gives in "
+        "the Phase 2 grip, which the paper does not explain.",
+        "docs/simulator.md, Limitations (pour grip margin)",
+    ),
+    Diagnosis(
         "The frozen cup pivots in one burst",
         ("pour/sy_peak/*/frozen", "pour/slip_pct/90ml/frozen", "pour/success/90ml/frozen", "pour/fisher",
          "pour/fn_min/*/frozen"),
