@@ -21,8 +21,8 @@ import os
 
 import numpy as np
 
-from tactilereflex_gym.experiments.episode import flatten
-from tactilereflex_gym.experiments.phase3_pour import ENV_ID, HOLD_S, demo_policy
+from tactilereflex_gym.experiments.episode import STATE_CODES, flatten
+from tactilereflex_gym.experiments.phase3_pour import ENV_ID, HOLD_S, demo_policy, execution_mask
 from tactilereflex_gym.experiments.trial import make_env, sim_env_kwargs, wrap_env
 from tactilereflex_gym.reflex.params import ReflexParams
 
@@ -30,28 +30,27 @@ DEFAULT_PARAMS = "tactilereflex_gym/data/calibrated_soft.json"
 
 
 def friction_use(volume_ml: float, condition: str, seed: int, params: ReflexParams) -> tuple[np.ndarray, np.ndarray]:
-    """Per execution frame: the larger friction use of the two pads, and the larger raw S_y."""
+    """Per execution frame (``phase3_pour.execution_mask``) with both pads in contact: the larger
+    friction use of the two pads, and the larger raw S_y."""
     env = wrap_env(make_env(ENV_ID, cup="soft", volume_ml=volume_ml, **sim_env_kwargs(params, {})),
                    condition, params, hold_s=HOLD_S)
     sensor = env.unwrapped.sensor
     _, info = env.reset(seed=seed)
     policy, n_steps = demo_policy(env.unwrapped.demo_trajectory(), env.unwrapped.control_hz)
-    start, use, sy = math.inf, [], []
+    rows = []   # (t, state code, both pads in contact, friction use, S_y)
     obs = None
     for _ in range(n_steps):
         obs, _, terminated, truncated, info = env.step(policy(obs, info))
-        rec = info.get("reflex", {})
-        state = rec.get("state")
-        if state == "FROZEN" or (condition == "reflex" and state == "HOLDING" and math.isinf(start)):
-            start = min(start, info["time"] + (0.0 if state == "FROZEN" else HOLD_S))
-        if info["time"] >= start - 1e-9 and all(info["pad_contact"]):
-            use.append(max(sensor.friction_use))
-            flat = flatten(rec)
-            sy.append(max(flat.get("proxies_sy_raw_l", math.nan), flat.get("proxies_sy_raw_r", math.nan)))
+        flat = flatten(info.get("reflex", {}))
+        rows.append((info["time"], STATE_CODES.get(flat.get("state"), -1), all(info["pad_contact"]),
+                     max(sensor.friction_use),
+                     max(flat.get("proxies_sy_raw_l", math.nan), flat.get("proxies_sy_raw_r", math.nan))))
         if terminated or truncated:
             break
     env.close()
-    return np.asarray(use), np.asarray(sy)
+    t, state, both, use, sy = (np.asarray(col) for col in zip(*rows, strict=True))
+    keep = execution_mask({"t": t, "state": state}, HOLD_S) & both.astype(bool)
+    return use[keep], sy[keep]
 
 
 def main(argv: list[str] | None = None) -> int:

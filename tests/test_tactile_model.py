@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import warnings
 
@@ -223,8 +222,8 @@ def test_load_decrease_moves_the_centre_of_pressure_up():
     assert abs(shift) > 5 * max(np.std(before), 0.05)
 
 
-def _hanging(squeeze_n: float) -> Rig:
-    rig = Rig(mass=0.1)
+def _hanging(squeeze_n: float, config: TactileConfig | None = None) -> Rig:
+    rig = Rig(config, mass=0.1)
     rig.squeeze(squeeze_n)
     rig.remove_support()
     rig.read(12)
@@ -257,10 +256,6 @@ def test_a_light_grip_shears_the_gel_further_per_newton_than_a_firm_one():
         assert per_newton[0] > 1.15 * per_newton[1]
 
 
-def _stuck() -> TactileConfig:
-    return dataclasses.replace(TactileConfig(), partial_slip=False)
-
-
 def test_partial_slip_follows_mindlin_deresiewicz_first_loading():
     # delta(q) = 1.5 delta_0 [1 - (1 - q)^(2/3)]: the secant over a step integrates it exactly
     assert partial_slip_factor(0.0, 1e-6) == pytest.approx(1.0, rel=1e-5)
@@ -272,23 +267,24 @@ def test_partial_slip_follows_mindlin_deresiewicz_first_loading():
     assert partial_slip_factor(0.6, 0.3) == 1.0   # unloading is elastic
 
 
+def _gel_shear_and_friction_use(squeeze_n: float, partial_slip: bool) -> tuple[float, tuple[float, float]]:
+    rig = _hanging(squeeze_n, TactileConfig(partial_slip=partial_slip))
+    return abs(rig.sensor.gel_shear_m[0][1]) + abs(rig.sensor.gel_shear_m[1][1]), rig.sensor.friction_use
+
+
 def test_a_weight_near_the_friction_limit_shears_the_gel_further_than_a_stuck_contact():
     # the same 1 N weight on a grip that holds it with little margin (0.8 * 2 * 0.75 N = 1.2 N of
     # friction): the gel slips from its contact edge inwards and shows more shear per newton than
     # the stuck compliance; a firm grip's contact stays far from its limit and does not
-    for squeeze, more, use in ((0.75, 1.25, (0.7, 1.0)), (4.0, 1.0, (0.1, 0.25))):
-        shear = []
-        for config in (TactileConfig(), _stuck()):
-            rig = Rig(config, mass=0.1)
-            rig.squeeze(squeeze)
-            rig.remove_support()
-            rig.read(12)
-            shear.append(abs(rig.sensor.gel_shear_m[0][1]) + abs(rig.sensor.gel_shear_m[1][1]))
-            assert all(use[0] < u < use[1] for u in rig.sensor.friction_use)  # 0.5 N per pad / (0.8 F_n)
-        if more > 1.0:
-            assert shear[0] > more * shear[1]
-        else:
-            assert shear[0] == pytest.approx(shear[1], rel=0.05)
+    # (friction use: 0.5 N per pad / (0.8 F_n), tracked whether or not partial slip is modelled)
+    light, light_stuck = (_gel_shear_and_friction_use(0.75, slip) for slip in (True, False))
+    firm, firm_stuck = (_gel_shear_and_friction_use(4.0, slip) for slip in (True, False))
+    for _, use in (light, light_stuck):
+        assert all(0.7 < u < 1.0 for u in use)
+    for _, use in (firm, firm_stuck):
+        assert all(0.1 < u < 0.25 for u in use)
+    assert light[0] > 1.25 * light_stuck[0]
+    assert firm[0] == pytest.approx(firm_stuck[0], rel=0.05)
 
 
 def test_the_gel_twists_as_mindlin_says_and_a_larger_contact_twists_less():
