@@ -2,16 +2,26 @@
 
 A speed change that claims "same physics, same images" must print the same hashes before and after:
 
-    MUJOCO_GL=egl .venv/bin/python benchmarks/fingerprint_rollout.py [--steps 400]
+    MUJOCO_GL=egl .venv/bin/python benchmarks/fingerprint_rollout.py [--steps 400] [--check | --write]
 
 Rollouts: the calibration protocol (scripted squeeze, liftoff, pushes) at 640x480 and 160x120, and
-a pour with the reflex at 160x120 (tilt, pose drift, weight transfer).
+a pour with the reflex at 160x120 on the shipped 160x120 calibration (tilt, pose drift, weight
+transfer). The pour hash depends on that calibration, so a regeneration records it *after* the
+calibrations are shipped.
+
+``benchmarks/fingerprints.json`` records the hashes of the shipped tree with the MuJoCo / OpenCV
+versions and the calibration they were made with; ``--check`` compares against it (exit 1 on a
+difference, naming a version or calibration change as the likely cause), ``--write`` records the
+current ones after a deliberate model change. tests/test_fingerprint.py runs the check.
 """
 
 from __future__ import annotations
 
 import argparse
 import hashlib
+import json
+import sys
+from pathlib import Path
 from typing import Any
 
 import gymnasium
@@ -54,25 +64,73 @@ def calibration(size: tuple[int, int], steps: int) -> str:
 
 
 def pour(steps: int) -> str:
-    from tactilereflex_gym.experiments.common import shipped_params_path
     from tactilereflex_gym.experiments.phase3_pour import demo_policy
     from tactilereflex_gym.policies.learning_env import LearningEnvConfig, make_deploy_env
 
-    params = str(shipped_params_path("soft").with_name("calibrated_soft_160x120.json"))
+    params = str(_pour_params())
     cfg = LearningEnvConfig(params=params, tactile_resolution=(120, 160), policy_tactile_size=(120, 160))
     env = make_deploy_env(cfg, volume_ml=90.0)
     policy, _ = demo_policy(env.unwrapped.demo_trajectory(), cfg.control_hz)
     return _rollout(env, policy, steps)
 
 
+RECORD = Path(__file__).with_name("fingerprints.json")
+DEFAULT_STEPS = 400
+
+
+def _pour_params() -> Path:
+    from tactilereflex_gym.experiments.common import shipped_params_path
+
+    return shipped_params_path("soft").with_name("calibrated_soft_160x120.json")
+
+
+def provenance() -> dict[str, str]:
+    """What the hashes depend on besides the code: engine versions and the pour's calibration file."""
+    import cv2
+    import mujoco
+
+    return {"mujoco": mujoco.__version__, "opencv": cv2.__version__,
+            "pour_params_sha256": hashlib.sha256(_pour_params().read_bytes()).hexdigest()[:16]}
+
+
+def fingerprints(steps: int = DEFAULT_STEPS) -> dict[str, str]:
+    register_envs()
+    return {"calibration 640x480": calibration((640, 480), steps),
+            "calibration 160x120": calibration((160, 120), steps),
+            "pour reflex 160x120": pour(steps)}
+
+
+def compare(record: dict, current: dict[str, str], prov: dict[str, str]) -> list[str]:
+    """Lines describing each difference from ``record`` (empty: identical)."""
+    out = [f"{k}: {current.get(k)} (recorded {v})" for k, v in record["fingerprints"].items() if current.get(k) != v]
+    if out:
+        out += [f"  {k} is {prov[k]}, the record's is {record[k]}" for k in ("mujoco", "opencv", "pour_params_sha256")
+                if record.get(k) != prov[k]]
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--steps", type=int, default=400)
+    ap.add_argument("--steps", type=int, default=DEFAULT_STEPS)
+    mode = ap.add_mutually_exclusive_group()
+    mode.add_argument("--check", action="store_true", help=f"compare with {RECORD.name}; exit 1 on a difference")
+    mode.add_argument("--write", action="store_true", help=f"record the current hashes in {RECORD.name}")
     args = ap.parse_args()
-    register_envs()
-    print(f"calibration 640x480 : {calibration((640, 480), args.steps)}")
-    print(f"calibration 160x120 : {calibration((160, 120), args.steps)}")
-    print(f"pour reflex 160x120 : {pour(args.steps)}")
+    current = fingerprints(args.steps)
+    prov = provenance()
+    for k, v in current.items():
+        print(f"{k:20s}: {v}")
+    print(f"(mujoco {prov['mujoco']}, opencv {prov['opencv']}, pour calibration {prov['pour_params_sha256']})")
+    if args.write:
+        RECORD.write_text(json.dumps({**prov, "steps": args.steps, "fingerprints": current}, indent=2) + "\n")
+        print(f"recorded in {RECORD}")
+    elif args.check:
+        record = json.loads(RECORD.read_text())
+        if record["steps"] != args.steps:
+            sys.exit(f"{RECORD.name} was recorded with --steps {record['steps']}, not {args.steps}")
+        diff = compare(record, current, prov)
+        print("\n".join(["differs from the record:", *diff]) if diff else f"identical to {RECORD.name}")
+        sys.exit(1 if diff else 0)
 
 
 if __name__ == "__main__":

@@ -25,6 +25,7 @@ from tactilereflex_gym.sim.grasp_geometry import GraspGeometry
 from tactilereflex_gym.sim.liquid import LiquidModel
 from tactilereflex_gym.sim.piper_arm import JOINT_NAMES
 from tactilereflex_gym.sim.protocol import Protocol
+from tactilereflex_gym.sim.versions import warn_if_untested
 
 SLIP_SPEED = 0.001
 """Relative tangential speed of the cup surface over a pad (m/s) above which it counts as slip."""
@@ -77,6 +78,7 @@ class SimWorld:
         grasp_offset=(0.0, 0.0, 0.0),
         target_pos=None,
     ) -> None:
+        warn_if_untested()
         self.nominal_spec = cup_spec(cup)
         self.spec = self.nominal_spec
         self.grasp_offset = np.asarray(grasp_offset, dtype=float)
