@@ -82,6 +82,28 @@ def test_theta_s_gap_rule(result):
     assert result.heldout.n_events == 2 and result.heldout.tpr == 1.0 and result.heldout.fpr == 0.0
 
 
+def test_the_static_hold_fpr_counts_only_static_hold_frames():
+    # alarms in the quiet gaps after the releases count in the all-quiet-frame FPR only; alarms inside
+    # the static hold count in both (the paper's FPR is over its static holds)
+    rec = _recording(np.random.default_rng(3))
+    held_out = (np.arange(len(rec)) // 50) % 2 == 1
+    static = rec.event == "static"
+    gaps = np.flatnonzero((rec.event == "none") & rec.in_contact.all(axis=1) & held_out)[-100:]
+    rec.sy_raw[gaps, 0] = 0.45
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        quiet_only = calibrate_thresholds(rec, base=ReflexParams())
+    assert quiet_only.heldout.false_alarms == 100
+    assert quiet_only.heldout_static.false_alarms == 0
+    assert quiet_only.heldout_static.n_frames == int(np.sum(static & held_out))
+    rec.sy_raw[np.flatnonzero(static & held_out)[:3], 1] = 0.45
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        both = calibrate_thresholds(rec, base=ReflexParams())
+    assert both.heldout_static.false_alarms == 3
+    assert both.heldout.false_alarms == 103
+
+
 def test_theta_c_and_f_stop_rules(result):
     d = result.derivations["theta_c"]
     assert d.details["weakest_dip"] == pytest.approx(-12.0, abs=0.01)

@@ -73,6 +73,8 @@ def run(args: argparse.Namespace) -> int:
           f"f_lim={p.f_lim:.4g} f_stop={p.f_stop:.4g} tau={p.tau:g} n_min={p.n_min}")
     ho = result.heldout
     print(f"held-out theta_s: TPR {ho.tpr} over {ho.n_events} slips, FPR {ho.fpr} over {ho.n_frames} frames")
+    if (hs := result.heldout_static) is not None:
+        print(f"                  FPR {hs.fpr} over the {hs.n_frames} static-hold frames among them")
     for name, path in paths.items():
         print(f"{name:>15}: {path}")
     return 0

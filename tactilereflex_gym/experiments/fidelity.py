@@ -104,7 +104,7 @@ def calibrate_cup(job: CalibrationJob) -> CupCalibration:
         )
     notes = list(dict.fromkeys(str(w.message) for w in caught))
     return CupCalibration(cup=job.cup, params=result.params, recording=CalibrationRecording.load(paths["recording"]),
-                          heldout=result.heldout, params_path=str(paths["params"]), notes=notes)
+                          heldout=result.heldout, heldout_static=result.heldout_static, params_path=str(paths["params"]), notes=notes)
 
 
 def _calibrate(jobs: Sequence[CalibrationJob], on_done) -> tuple[dict[str, CupCalibration], dict[str, str]]:

@@ -78,6 +78,34 @@ DIAGNOSES: tuple[Diagnosis, ...] = (
         "docs/simulator.md, Limitations (frozen drops)",
     ),
     Diagnosis(
+        "Phase 2's anti-slip firings come from the one pull",
+        ("ablation/n_slip/*",),
+        "In the simulated Phase 2 the downward pull (1.2-2.0 N for 1.8-2.4 s, a 0.8 s ramp) accounts for "
+        "12.8-13.8 of the 15-19 anti-slip firings per trial (means over each config's five trials): under the "
+        "added load the gel's shear keeps S_y over theta_s for several cycles while the cup stays put (the "
+        "cup moves against a pad faster than 1 mm/s in 1-3 frames per trial). The liftoff fires none (at "
+        "e_init = 1200 counts the weight transfer shears the gel to 0.10-0.15 px/frame, under theta_s = 0.27), "
+        "the rim press 0.2-1.0, its release 1.8-2.4, the sideways push 0-2.2. The paper's 40-49 firings per "
+        "trial over the same five steps mean about three times as many cycles with S_y over theta_s; it gives "
+        "neither its perturbations' forces nor their durations, and its gel reads S_y over theta_s under a "
+        "held load far more often than the simulated one (its reflex pour: 35-42 % of the frames; see 'The "
+        "reflex holds the pour far inside the friction limit').",
+        "docs/simulator.md, Limitations (Phase 2)",
+    ),
+    Diagnosis(
+        "Phase 2: the simulated F_n follows the grip, the real one the perturbation",
+        ("ablation/effort_range/B", "ablation/effort_range/D"),
+        "With force-protect the simulated effort climbs under the pull until the pad force makes F_n read "
+        "F_lim: protect first fires at 3000-3300 counts, so B and D both span 1900-2600 counts (2200 on "
+        "average). On the robot F_n^peak is 63-70 in all four configs although their efforts differ "
+        "threefold (A and C go to e_max, B spans 1367 counts, D 667): the real F_n peak is set by the "
+        "perturbation more than by the grip, and reaches F_lim = 45 after two or three anti-slip steps. The "
+        "simulated F_n follows the pad force (A and C peak at 51-74 at e_max, B and D at 37-40 at "
+        "3000-3800 counts; see 'F_n per newton barely depends on the wall'): a thin wall that bends into the "
+        "gel under a pull or press at a light grip is not modelled.",
+        "docs/simulator.md, Limitations (Phase 2)",
+    ),
+    Diagnosis(
         "Two identical sensors",
         ("cross/fn_lr/*", "cross/area_lr/*", "pour/lr_peak/*", "thresholds/f_lim/hard"),
         "The simulated sensors differ only by the drawn grasp geometry and exposure: 1.2-1.3x in F_n and "
@@ -122,17 +150,6 @@ DIAGNOSES: tuple[Diagnosis, ...] = (
         "partial slides. theta_s lies half-way between the static ceiling and the weakest slip, which here is a "
         "liftoff (0.39 / 0.40) instead of a weak push, so it comes out at 0.27 on both cups (paper 0.20).",
         "docs/simulator.md, Limitations (friction)",
-    ),
-    Diagnosis(
-        "The false alarms are the tail of a push",
-        ("exp2/fpr/*",),
-        "Every static-hold alarm (S_y >= theta_s on a quiet frame outside a slip event) in the fidelity run's "
-        "calibration recordings is on an unlabelled frame right after a push: 26 of the soft cup's 29 and 14 "
-        "of the hard cup's 15 within 1-3 frames (0.08-0.25 s) of the push's end, the rest 15 frames after it. "
-        "The gel is still relaxing from the push there (its 0.15 s viscoelastic lag) while the protocol's "
-        "labels already call the hold quiet; the paper's FPR is over its static holds, which do not follow "
-        "a push.",
-        "docs/calibration.md",
     ),
     Diagnosis(
         "Exp. 2: the simulated liftoff is a one-cycle load step",

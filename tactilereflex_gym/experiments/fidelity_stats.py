@@ -62,6 +62,8 @@ NM_NO_STATIC = "fewer than {need} static-hold frames with dual contact in any pr
 NM_NO_EVENTS = "the calibration recording has no {what}"
 NM_NO_TRIALS = "no {what} trials in this run{why}"
 NM_NO_HELDOUT = "the calibration has no held-out split with {what}"
+NM_NO_STATIC_VALIDATION = ("the saved run predates the static-hold validation of θ_s "
+                           "(CupCalibration.heldout_static): rerun `tactilereflex fidelity`")
 NM_NO_RESPONSE = "anti-slip never fired in the liftoff window of any of the {n} trial(s)"
 NM_NO_RISE = "the effort did not rise in the liftoff window of any of the {n} trial(s)"
 NM_NO_BOTH_CONTACT = "no execution frame with both sensors in contact"
@@ -82,6 +84,8 @@ class CupCalibration:
     params_path: str = ""
     notes: list[str] = field(default_factory=list)
     """Warnings of the calibration (fallback rules, percentiles from few samples)."""
+    heldout_static: SlipValidation | None = None
+    """The held-out validation over static-hold frames only (the paper's FPR); None in runs saved before it."""
 
 
 @dataclass
@@ -287,10 +291,16 @@ def measure_calibration(cal: CupCalibration) -> dict[str, Measurement]:
         out[f"exp2/tpr/{cup}"] = rate(ho.detected, ho.n_events, f"held-out θ_s = {ho.theta_s:.3f}")
     else:
         out[f"exp2/tpr/{cup}"] = missing(NM_NO_HELDOUT.format(what="slip events"))
-    if ho is not None and ho.n_frames:
-        out[f"exp2/fpr/{cup}"] = rate(ho.false_alarms, ho.n_frames, f"held-out θ_s = {ho.theta_s:.3f}")
+    hs = cal.heldout_static
+    if hs is not None and hs.n_frames:
+        quiet = (f"; over every quiet frame, the gaps after pushes and presses included: {ho.false_alarms}/{ho.n_frames}"
+                 if ho is not None and ho.n_frames else "")
+        out[f"exp2/fpr/{cup}"] = rate(hs.false_alarms, hs.n_frames,
+                                      f"held-out θ_s = {hs.theta_s:.3f} over the held-out static-hold frames{quiet}")
+    elif hs is None and ho is not None:
+        out[f"exp2/fpr/{cup}"] = missing(NM_NO_STATIC_VALIDATION)
     else:
-        out[f"exp2/fpr/{cup}"] = missing(NM_NO_HELDOUT.format(what="non-slip frames"))
+        out[f"exp2/fpr/{cup}"] = missing(NM_NO_HELDOUT.format(what="static-hold frames"))
     return out
 
 

@@ -331,6 +331,9 @@ class CalibrationResult:
     """theta_s derived on the fit split only, evaluated on the held-out split."""
     insample: SlipValidation
     """Final theta_s on all labelled frames (TPR is 1 by construction of the rule)."""
+    heldout_static: SlipValidation | None = None
+    """As ``heldout``, with the FPR over the held-out static-hold frames only: the paper's FPR is over
+    its static holds (Exp. 1), where ``heldout`` also counts the quiet gaps after pushes and presses."""
     samples: dict[str, np.ndarray] = field(repr=False, default_factory=dict)
     noise: list[NoiseFloor] = field(repr=False, default_factory=list)
 
@@ -556,6 +559,7 @@ def calibrate_thresholds(
     else:
         theta_fit = theta_s
     heldout = validate_theta_s(rec, theta_fit, test_events, nonslip & ~fit_frames)
+    heldout_static = validate_theta_s(rec, theta_fit, test_events, nonslip & (rec.event == "static") & ~fit_frames)
     insample = validate_theta_s(rec, theta_s, events, nonslip)
     # disturbances labelled non-slip (press, release, ...) move the gel too; report, not score
     busy = _nonslip_mask(rec, events) | rec.slip_true
@@ -639,8 +643,8 @@ def calibrate_thresholds(
     )
     if rec.frame_shape is not None:
         params.notes[RESOLUTION_NOTE] = [rec.frame_shape[1], rec.frame_shape[0]]
-    return CalibrationResult(params=params, derivations=der, heldout=heldout, insample=insample, samples=samples,
-                             noise=list(rec.noise))
+    return CalibrationResult(params=params, derivations=der, heldout=heldout, insample=insample,
+                             heldout_static=heldout_static, samples=samples, noise=list(rec.noise))
 
 
 def closing_stop_strokes(rec: CalibrationRecording, f_stop: float) -> np.ndarray:

@@ -23,6 +23,16 @@ def _validation_line(label: str, v: SlipValidation) -> str:
             f"FPR {_pct(v.fpr)} ({v.false_alarms}/{v.n_frames} non-slip frames)")
 
 
+STATIC_LABEL = "held-out, static-hold frames only (the paper's FPR)"
+
+
+def _validations(result: CalibrationResult, in_sample_label: str) -> list[str]:
+    out = [_validation_line("held-out (rule fitted on the other split)", result.heldout)]
+    if result.heldout_static is not None:
+        out.append(_validation_line(STATIC_LABEL, result.heldout_static))
+    return [*out, _validation_line(in_sample_label, result.insample)]
+
+
 def rows(result: CalibrationResult) -> list[tuple[str, str, str, str, str, str]]:
     """(name, value, rule, percentile, samples, events) per threshold, in a fixed order."""
     out = []
@@ -42,8 +52,7 @@ def format_text(result: CalibrationResult) -> str:
         lines.append(f"{name:8s} = {value:12s} {rule}  [{pct or '-'}; {n} samples, {ev} events]")
         for k, v in result.derivations[name].details.items():
             lines.append(f"{'':23s}{k}: {v:.4g}")
-    lines += ["", _validation_line("held-out (rule fitted on the other split)", result.heldout),
-              _validation_line("in-sample (final theta_s, all labelled frames)", result.insample)]
+    lines += ["", *_validations(result, "in-sample (final theta_s, all labelled frames)")]
     return "\n".join(lines) + "\n"
 
 
@@ -52,8 +61,7 @@ def format_markdown(result: CalibrationResult) -> str:
              "| threshold | value | rule | percentile | samples | events |", "|---|---|---|---|---|---|"]
     lines += ["| " + " | ".join(c.replace("|", "\\|") for c in r) + " |" for r in rows(result)]
     lines += ["", "## Slip detection (theta_s)", "",
-              "- " + _validation_line("held-out (rule fitted on the other split)", result.heldout),
-              "- " + _validation_line("in-sample (final theta_s)", result.insample), "",
+              *("- " + v for v in _validations(result, "in-sample (final theta_s)")), "",
               "![noise histograms](calibration.png)", ""]
     return "\n".join(lines)
 
