@@ -1,6 +1,7 @@
 """End-to-end breakdown of PPO training steps behind the reflex, and training throughput.
 
     MUJOCO_GL=egl .venv/bin/python benchmarks/bench_training.py [--steps 2048] [--obs lowdim] [--workers 1 2]
+        [--envs-per-worker K]
 
 One training run per worker count (``examples/train_pour.py``'s ``train()``, PPO, reflex on, 160x120
 frames with the calibration made at that size, one env per worker, no evaluation or checkpoints
@@ -18,7 +19,9 @@ of a training step is split by timing the layers where they are called:
     SB3 rest       rollout buffer, callbacks, tensor conversion
 
 With more workers (SubprocVecEnv, ``--workers 2``) it prints the steps/s and the scaling
-efficiency (steps/s with N workers / (N x steps/s with one)). Figures vary with the machine's load:
+efficiency (steps/s with N workers / (N x steps/s with one)). ``--envs-per-worker K`` gives each
+worker process K envs stepped in turn (``policies/grouped_vec_env.py``; one worker: K envs in this
+process), so N workers train N x K envs. Figures vary with the machine's load:
 compare two trees only back to back (``--compare-tree DIR`` runs the same measurement on another
 checkout in a subprocess, alternating with this one).
 """
@@ -90,17 +93,19 @@ def _instrument(acc: dict[str, float]) -> None:
         _timed(cls, name, bucket, acc)
 
 
-def _args(steps: int, workers: int, obs: str, out: str):
+def _args(steps: int, workers: int, obs: str, out: str, envs_per_worker: int = 1):
     from tactilereflex_gym.policies.rl_training import add_arguments
 
+    grouping = ["--envs-per-worker", str(envs_per_worker)] if envs_per_worker > 1 else []
     argv = ["--reflex", "on", "--obs", obs, "--params", DEFAULT_PARAMS, "--tactile-resolution", "120", "160",
-            "--n-envs", str(workers), "--vec", "dummy" if workers == 1 else "subproc", "--total-timesteps", str(steps),
+            "--n-envs", str(workers * envs_per_worker), *grouping,
+            "--vec", "dummy" if workers == 1 else "subproc", "--total-timesteps", str(steps),
             "--eval-freq", "100000000", "--checkpoint-freq", "100000000", "--no-progress", "--no-tensorboard",
             "--out", out]
     return add_arguments(argparse.ArgumentParser()).parse_args(argv)
 
 
-def measure(steps: int, workers: int, obs: str, breakdown: bool) -> dict:
+def measure(steps: int, workers: int, obs: str, breakdown: bool, envs_per_worker: int = 1) -> dict:
     """One training run; steps/s from ``train()``'s own clock (learning only), and the breakdown."""
     import tempfile
 
@@ -111,8 +116,8 @@ def measure(steps: int, workers: int, obs: str, breakdown: bool) -> dict:
     if breakdown:
         _instrument(acc)
     with tempfile.TemporaryDirectory() as out:
-        summary = train(_args(steps, workers, obs, out))
-    res = {"workers": workers, "steps": summary["total_timesteps"], "wall_s": summary["wall_s"],
+        summary = train(_args(steps, workers, obs, out, envs_per_worker))
+    res = {"workers": workers, "envs_per_worker": envs_per_worker, "steps": summary["total_timesteps"], "wall_s": summary["wall_s"],
            "steps_per_s": summary["steps_per_s"]}
     if workers == 1:  # SubprocVecEnv workers' CPU time is not this process's
         res["steps_per_cpu_s"] = summary["total_timesteps"] / acc["learn_cpu"]
@@ -137,7 +142,8 @@ def measure(steps: int, workers: int, obs: str, breakdown: bool) -> dict:
 def _print(res: dict, label: str = "") -> None:
     tag = f"[{label}] " if label else ""
     cpu = f", {res['steps_per_cpu_s']:.1f} steps per CPU second" if "steps_per_cpu_s" in res else ""
-    print(f"{tag}{res['workers']} worker(s): {res['steps']} steps in {res['wall_s']:.1f} s = "
+    group = f" x {res['envs_per_worker']} envs" if res.get("envs_per_worker", 1) > 1 else ""
+    print(f"{tag}{res['workers']} worker(s){group}: {res['steps']} steps in {res['wall_s']:.1f} s = "
           f"{res['steps_per_s']:.1f} steps/s{cpu}")
     if "ms_per_step" in res:
         total = sum(res["ms_per_step"].values())
@@ -151,6 +157,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--steps", type=int, default=2048, help="env steps per measurement (per worker count)")
     p.add_argument("--obs", choices=("lowdim", "tactile"), default="lowdim")
     p.add_argument("--workers", type=int, nargs="+", default=[1], help="worker (env process) counts to measure")
+    p.add_argument("--envs-per-worker", type=int, default=1,
+                   help="envs per worker process (GroupedSubprocVecEnv; one worker: that many envs in-process)")
     p.add_argument("--no-breakdown", action="store_true", help="steps/s only (no timers in the loop)")
     p.add_argument("--repeat", type=int, default=1, help="alternating rounds (with --compare-tree)")
     p.add_argument("--compare-tree", default=None, metavar="DIR",
@@ -160,9 +168,15 @@ def main(argv: list[str] | None = None) -> int:
     os.environ.setdefault("MUJOCO_GL", "egl")
     if args.compare_tree:
         return _compare(args)
+    rate = {}
     for w in args.workers:
-        res = measure(args.steps, w, args.obs, breakdown=(w == 1 and not args.no_breakdown))
+        res = measure(args.steps, w, args.obs, breakdown=(w == 1 and not args.no_breakdown),
+                      envs_per_worker=args.envs_per_worker)
+        rate[w] = res["steps_per_s"]
         print(json.dumps(res)) if args.json else _print(res)
+    if 1 in rate and not args.json:
+        for w in (w for w in rate if w > 1):
+            print(f"scaling 1 -> {w} workers: {rate[w] / (w * rate[1]):.0%}")
     return 0
 
 

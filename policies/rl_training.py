@@ -48,6 +48,9 @@ def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     p.add_argument("--horizon-steps", type=float, default=240.0, help="steps for phase = 1")
     p.add_argument("--n-envs", type=int, default=2)
     p.add_argument("--vec", choices=("subproc", "dummy"), default="subproc")
+    p.add_argument("--envs-per-worker", type=int, default=1,
+                   help="with --vec subproc: envs each worker process steps in turn (n-envs must be a multiple); "
+                        "fewer processes, fewer pipe round trips, less waiting for the slowest env")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--n-steps", type=int, default=256, help="PPO rollout length per env")
     p.add_argument("--batch-size", type=int, default=64)
@@ -162,12 +165,28 @@ def _cost_penalised(env_fn, penalty: float):
     return CostPenaltyWrapper(env_fn(), penalty)
 
 
+def _vec_env_class(args: argparse.Namespace) -> tuple[type, dict[str, Any] | None]:
+    """The VecEnv class (and its kwargs) for ``--vec``, ``--n-envs`` and ``--envs-per-worker``."""
+    from stable_baselines3.common.vec_env import SubprocVecEnv
+
+    from .grouped_vec_env import ERR_GROUPS, GroupedSubprocVecEnv
+    from .vec_env import LeanDummyVecEnv
+
+    k = getattr(args, "envs_per_worker", 1)
+    if k < 1 or args.n_envs % k:
+        raise ValueError(ERR_GROUPS.format(n=args.n_envs, k=k))
+    if args.vec != "subproc" or args.n_envs == k:  # one process would hold every env: no worker needed
+        return LeanDummyVecEnv, None
+    if k == 1:
+        return SubprocVecEnv, None
+    return GroupedSubprocVecEnv, {"envs_per_worker": k}
+
+
 def train(args: argparse.Namespace) -> dict[str, Any]:
     """Train, evaluate and save; returns the summary also written to ``out/summary.json``."""
     import torch
     from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback, EvalCallback
     from stable_baselines3.common.env_util import make_vec_env
-    from stable_baselines3.common.vec_env import SubprocVecEnv
 
     from .vec_env import LeanDummyVecEnv
 
@@ -189,9 +208,10 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
     env_fn = functools.partial(make_worker_env, cfg, demo)
     if getattr(args, "cost_penalty", 0.0):
         env_fn = functools.partial(_cost_penalised, env_fn, float(args.cost_penalty))
-    vec_cls = SubprocVecEnv if (args.vec == "subproc" and args.n_envs > 1) else LeanDummyVecEnv
+    vec_cls, vec_kwargs = _vec_env_class(args)
     monitor_kwargs = {"info_keywords": ("is_success",)}
-    venv = make_vec_env(env_fn, n_envs=args.n_envs, seed=args.seed, vec_env_cls=vec_cls, monitor_kwargs=monitor_kwargs)
+    venv = make_vec_env(env_fn, n_envs=args.n_envs, seed=args.seed, vec_env_cls=vec_cls, vec_env_kwargs=vec_kwargs,
+                        monitor_kwargs=monitor_kwargs)
     eval_env = make_vec_env(env_fn, n_envs=1, seed=args.seed + 10_000, vec_env_cls=LeanDummyVecEnv)
 
     tb = None if args.no_tensorboard else str(out / "tb")
