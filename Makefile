@@ -6,7 +6,7 @@ PIP    := $(VENV)/bin/pip
 STAMP  := $(VENV)/.installed
 export MUJOCO_GL ?= egl
 
-.PHONY: install demo test test-fast test-slow lint-imports bench dry-run-calibration clean
+.PHONY: install demo test test-fast test-slow lint-imports bench dry-run-calibration regenerate clean
 
 $(STAMP): pyproject.toml
 	@# Headless GL for MuJoCo's scene camera (EGL from Mesa); skipped when already present.
@@ -37,6 +37,11 @@ test-fast: $(STAMP)
 
 test-slow: $(STAMP)
 	$(PY) -m pytest -q -x -m slow --durations=15
+
+# After a change to the simulator or the sensor model: every shipped calibration, fingerprint,
+# table, figure and clip, in dependency order (tools/regenerate.py --list; about 45 min).
+regenerate: $(STAMP)
+	$(PY) tools/regenerate.py
 
 # Layer contracts (pyproject.toml [tool.importlinter]) on the package as a wheel installs it: the
 # repository keeps wrappers/ and policies/ at its top level, so only the installed tree has the
