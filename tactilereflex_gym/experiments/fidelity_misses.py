@@ -60,12 +60,14 @@ DIAGNOSES: tuple[Diagnosis, ...] = (
     ),
     Diagnosis(
         "Phase 2: one off-centre cup pivots out under the rim press",
-        ("ablation/drops",),
+        ("ablation/drops", "ablation/n_release/D"),
         "Both drops are the same seed, under B and D: anti-slip has raised the effort to 3000 during the rim "
         "press, force-protect backs it off to 1700 within four cycles, and the cup pivots about the closing "
         "axis from 0 to 48 deg within one 83 ms cycle and falls. The rigid flat crest gives almost no "
         "friction couple against that pivot; a prototype conforming crest (hinge at the gel's back) held "
-        "this cup, one hinged at the contact face did not (neither is in the code).",
+        "this cup, one hinged at the contact face did not (neither is in the code). D's trial ends at 8.6 s, "
+        "before the press is released, and adds a 0 to D's release firings: the four trials that reach the "
+        "release fire 5, 6, 8 and 9 times (mean 7.0, paper 9.3).",
         "docs/simulator.md, Limitations (crest)",
     ),
     Diagnosis(
@@ -150,6 +152,18 @@ DIAGNOSES: tuple[Diagnosis, ...] = (
         "partial slides. theta_s lies half-way between the static ceiling and the weakest slip, which here is a "
         "liftoff (0.39 / 0.40) instead of a weak push, so it comes out at 0.27 on both cups (paper 0.20).",
         "docs/simulator.md, Limitations (friction)",
+    ),
+    Diagnosis(
+        "The hard cup's weakest liftoff is set by the weight it transfers",
+        ("separation/liftoff_min/hard", "separation/liftoff_snr/hard"),
+        "The simulated protocol fills both cups with 45 ml (PROTOCOL_VOLUME_ML, the pour's default; the paper "
+        "gives no fill for its Phase 1 trials), so every hard-cup liftoff puts the same 75 g (30 g cup) onto "
+        "the 4000-count hold, and its six liftoffs peak at 0.40-0.70 px/frame. The liftoff's S_y is the gel's "
+        "elastic shear under that weight step, so it scales with the weight: in a probe with a 5 s static "
+        "hold (the same seeds; not the shipped protocol), the empty hard cup peaked at 0.13-0.31 and the 45 ml "
+        "one at 0.35-0.84, where the paper's hard liftoffs span 0.20-0.63, as trials with different fills "
+        "would. The fill was not chosen to match the weakest peak; that would be fitting it.",
+        "docs/calibration.md",
     ),
     Diagnosis(
         "Exp. 2: the simulated liftoff is a one-cycle load step",

@@ -209,7 +209,7 @@ def _misses(rows: Sequence[ScoreRow]) -> list[str]:
     rest = [k for k, d in out if d is None]
     lines = ["## Why the misses miss", "",
              f"{len(out) - len(rest)} of the {len(out)} misses have a measured cause "
-             "(`experiments/fidelity_misses.py`); the rest are not diagnosed yet.", ""]
+             "(`experiments/fidelity_misses.py`)" + ("; the rest are not diagnosed yet." if rest else "."), ""]
     for diag in DIAGNOSES:
         keys = [k for k, d in out if d is diag]
         if keys:
