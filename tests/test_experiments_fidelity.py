@@ -331,15 +331,18 @@ def test_every_diagnosis_explains_rows_of_the_scorecard_and_no_row_has_two():
 
 def test_a_diagnosis_is_shown_only_where_its_row_misses(tmp_path):
     ref_a, ref_lr = by_key_ref("ablation/success/A"), by_key_ref("cross/fn_lr/soft")
-    ref_free = by_key_ref("ablation/n_release/D")
+    ref_free = by_key_ref("thresholds/f_lim/soft")
     assert fidelity_misses.diagnosis_for(ref_free.key) is None
     five = Measurement(value=0.8, k=4, n=5)
     missing = [scorecard.ScoreRow(ref_a, five, "out"), scorecard.ScoreRow(ref_lr, Measurement(value=1.2), "out"),
-               scorecard.ScoreRow(ref_free, Measurement(value=5.6), "out")]
+               scorecard.ScoreRow(ref_free, Measurement(value=20.0), "out")]
     md = scorecard.markdown(missing)
     assert "## Why the misses miss" in md and "2 of the 3 misses have a measured cause" in md
     assert "**Phase 2: the over-squeeze's dent is bounded by the stroke closure** (`ablation/success/A`)" in md
-    assert "**Not diagnosed yet:** `ablation/n_release/D`." in md
+    assert "**Not diagnosed yet:** `thresholds/f_lim/soft`." in md
+    every = scorecard.markdown(missing[:2])
+    assert "2 of the 2 misses have a measured cause (`experiments/fidelity_misses.py`)." in every
+    assert "not diagnosed yet" not in every.lower()
     by = {r["key"]: r for r in csv.DictReader(scorecard.write_csv(missing, tmp_path / "s.csv").open())}
     assert by["cross/fn_lr/soft"]["diagnosis"] == "Two identical sensors" and by[ref_free.key]["diagnosis"] == ""
     inside = scorecard.ScoreRow(ref_a, Measurement(value=0.0, k=0, n=5), "in")
