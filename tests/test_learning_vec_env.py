@@ -25,29 +25,31 @@ def _same(a, b) -> bool:
     return a == b or (a != a and b != b)  # NaN == NaN here
 
 
-def test_lean_vec_env_steps_like_dummy_vec_env_across_episode_ends():
-    cfg = LearningEnvConfig(env_id="stub", reflex=True, obs_mode="lowdim", env_kwargs={"episode_s": 0.5})
-    fn = functools.partial(make_learning_env, cfg)
-    ref, lean = DummyVecEnv([fn]), LeanDummyVecEnv([fn])
-    for v in (ref, lean):
-        v.seed(3)
-    obs_r, obs_l = ref.reset(), lean.reset()
-    assert _same(obs_r, obs_l)
-    actions = np.random.default_rng(0).uniform(-1, 1, (10, 1, 8)).astype(np.float32)
-    ends = 0
-    for a in actions:
-        r, lo = ref.step(a), lean.step(a)
-        for x, y in zip(r, lo, strict=True):
-            assert _same(x, y) if not isinstance(x, list) else all(_same(p, q) for p, q in zip(x, y, strict=True))
-        ends += int(r[2].sum())
-    assert ends > 0  # episode ends (terminal_observation, reset) were compared too
-    ref.close()
-    lean.close()
-
-
 def _stub_fn(episode_s: float = 0.5):
     cfg = LearningEnvConfig(env_id="stub", reflex=True, obs_mode="lowdim", env_kwargs={"episode_s": episode_s})
     return functools.partial(make_learning_env, cfg)
+
+
+def _steps_alike(ref, other, seed: int, actions: np.ndarray) -> int:
+    """Seed and reset both, step both through ``actions``, compare every output; returns the episode ends."""
+    for v in (ref, other):
+        v.seed(seed)
+    assert _same(ref.reset(), other.reset())
+    ends = 0
+    for a in actions:
+        r, o = ref.step(a), other.step(a)
+        for x, y in zip(r, o, strict=True):
+            assert _same(x, y) if not isinstance(x, list) else all(_same(p, q) for p, q in zip(x, y, strict=True))
+        ends += int(r[2].sum())
+    return ends
+
+
+def test_lean_vec_env_steps_like_dummy_vec_env_across_episode_ends():
+    ref, lean = DummyVecEnv([_stub_fn()]), LeanDummyVecEnv([_stub_fn()])
+    actions = np.random.default_rng(0).uniform(-1, 1, (10, 1, 8)).astype(np.float32)
+    assert _steps_alike(ref, lean, 3, actions) > 0  # episode ends (terminal_observation, reset) were compared too
+    ref.close()
+    lean.close()
 
 
 def test_grouped_workers_step_like_one_dummy_vec_env_across_episode_ends():
@@ -55,17 +57,8 @@ def test_grouped_workers_step_like_one_dummy_vec_env_across_episode_ends():
     ref, grouped = DummyVecEnv(fns), GroupedSubprocVecEnv(fns, envs_per_worker=2)
     try:
         assert len(grouped.processes) == 2 and grouped.num_envs == 4
-        for v in (ref, grouped):
-            v.seed(5)
-        assert _same(ref.reset(), grouped.reset())
         actions = np.random.default_rng(1).uniform(-1, 1, (12, 4, 8)).astype(np.float32)
-        ends = 0
-        for a in actions:
-            r, g = ref.step(a), grouped.step(a)
-            for x, y in zip(r, g, strict=True):
-                assert _same(x, y) if not isinstance(x, list) else all(_same(p, q) for p, q in zip(x, y, strict=True))
-            ends += int(r[2].sum())
-        assert ends > 0
+        assert _steps_alike(ref, grouped, 5, actions) > 0
         # per-env calls reach the env they name, in the order asked for
         assert grouped.get_attr("spec", indices=[3, 0]) == ref.get_attr("spec", indices=[3, 0])
         grouped.set_attr("probe", 7, indices=[1, 2])
