@@ -8,6 +8,7 @@ import ast
 import csv
 import dataclasses
 import inspect
+import json
 import math
 from pathlib import Path
 
@@ -30,6 +31,7 @@ from tactilereflex_gym.experiments.fidelity_stats import (
 )
 from tactilereflex_gym.reflex.calibration import CalibrationRecording, calibrate_thresholds
 from tactilereflex_gym.reflex.params import ReflexParams
+from tactilereflex_gym.sim.versions import engine_versions
 
 HZ = 12.0
 
@@ -396,6 +398,8 @@ def test_runner_uses_the_fresh_calibration_everywhere(tmp_path, monkeypatch, cap
         assert (tmp_path / "out" / name).is_file()
     md = (tmp_path / "out" / "scorecard.md").read_text()
     assert "tactilereflex fidelity --trials 1 --workers 1" in md and "never the shipped files" in md
+    engines = json.loads((tmp_path / "out" / "run.json").read_text())["engines"]
+    assert engines == engine_versions() and f"MuJoCo {engines['mujoco']}, OpenCV {engines['opencv']}" in md
     # the saved runs rebuild the same scorecard without simulating
     (tmp_path / "out" / "scorecard.csv").unlink()
     assert main(["fidelity", "--rescore", "--out", str(tmp_path / "out")]) == 0

@@ -56,6 +56,7 @@ from tactilereflex_gym.experiments.trial import (
 from tactilereflex_gym.reflex.calibration import CalibrationRecording
 from tactilereflex_gym.reflex.params import ReflexParams
 from tactilereflex_gym.sim.cup import CUP_TYPES
+from tactilereflex_gym.sim.versions import engine_versions
 
 logger = logging.getLogger(__name__)
 
@@ -277,7 +278,7 @@ def run_fidelity(
         "command": command, "trials": trials, "workers": workers, "backend": backend, "address": address,
         "cups": list(cups), "seed": seed,
         "calib_episodes": calib_episodes, "static_hold_s": static_hold_s, "volumes": [float(v) for v in volumes],
-        "wall_s": stage_wall, "git": git,
+        "wall_s": stage_wall, "git": git, "engines": engine_versions(),
         "params": {c: cal.params_path for c, cal in runs.calibrations.items()},
         "calibration_failed": runs.failed,
         "calibration_notes": {c: cal.notes for c, cal in runs.calibrations.items()},
@@ -328,7 +329,10 @@ def _header(runs: FidelityRuns, info: dict[str, Any]) -> str:
     lines = []
     git = info.get("git", "")
     if info.get("command"):
-        lines.append(f"Command: `{info['command']}`" + (f" (tree {git})" if git else "") + ".")
+        engines = info.get("engines")  # absent in runs saved before Dec 25 2026
+        made = ", ".join([*([f"tree {git}"] if git else []),
+                          *([f"MuJoCo {engines['mujoco']}, OpenCV {engines['opencv']}"] if engines else [])])
+        lines.append(f"Command: `{info['command']}`" + (f" ({made})" if made else "") + ".")
     if info.get("rescored"):
         lines.append(f"Scorecard rebuilt from that run's saved data with `tactilereflex fidelity --rescore` "
                      f"(tree {info['rescored']}); the simulation was not rerun.")

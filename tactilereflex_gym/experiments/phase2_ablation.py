@@ -31,6 +31,7 @@ from tactilereflex_gym.experiments.trial import (
 )
 from tactilereflex_gym.experiments.video import announce_format
 from tactilereflex_gym.reflex.params import ReflexParams
+from tactilereflex_gym.sim.versions import engine_versions
 
 logger = logging.getLogger(__name__)
 
@@ -192,7 +193,8 @@ def run_ablation(
             files[f"rerun_{r.spec.condition}"] = Path(r.metrics["rerun"])
     (outp / "run.json").write_text(
         json.dumps({"cup": cup, "trials": trials, "seed": seed, "workers": workers, "params": str(ppath),
-                    "wall_s": wall, "configs": list(configs), "backend": backend, "address": address}, indent=2)
+                    "wall_s": wall, "configs": list(configs), "backend": backend, "address": address,
+                    "engines": engine_versions()}, indent=2)
     )
     return AblationResult(out=outp, results=results, table=table, files=files, wall_s=wall)
 

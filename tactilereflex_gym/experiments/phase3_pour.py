@@ -41,6 +41,7 @@ from tactilereflex_gym.experiments.trial import (
 )
 from tactilereflex_gym.experiments.video import announce_format
 from tactilereflex_gym.reflex.params import ReflexParams
+from tactilereflex_gym.sim.versions import engine_versions
 
 logger = logging.getLogger(__name__)
 
@@ -281,6 +282,6 @@ def run_pour(
     (outp / "run.json").write_text(
         json.dumps({"cup": cup, "volumes": vols, "trials": trials, "seed": seed, "workers": workers,
                     "params": str(ppath), "wall_s": wall, "conditions": list(conditions), "hold_s": hold_s,
-                    "speed": speed, "backend": backend, "address": address}, indent=2)
+                    "speed": speed, "backend": backend, "address": address, "engines": engine_versions()}, indent=2)
     )
     return PourResult(out=outp, results=results, table=table, files=files, wall_s=wall)

@@ -47,6 +47,7 @@ from tactilereflex_gym.experiments.trial import (
 )
 from tactilereflex_gym.reflex.params import ReflexParams
 from tactilereflex_gym.reflex.robust import CONTROLLER_NAMES, ROBUST_VARIANTS, uncalibrated_ceiling
+from tactilereflex_gym.sim.versions import engine_versions
 
 logger = logging.getLogger(__name__)
 
@@ -307,7 +308,7 @@ def run_stress(
         {"trials": trials, "seed": seed, "workers": workers, "backend": backend, "address": address,
          "controllers": list(controllers),
          "conditions": [c.name for c in conds], "params": {k: str(v) for k, v in ppaths.items()},
-         "bundles": bundles, "wall_s": wall}, indent=2))
+         "bundles": bundles, "wall_s": wall, "engines": engine_versions()}, indent=2))
     return common.ExperimentResult(out=outp, results=results, table=table, files=files, wall_s=wall)
 
 

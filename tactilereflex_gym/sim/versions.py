@@ -28,6 +28,11 @@ WARN_UNTESTED_ENGINE = (
 _warned = False
 
 
+def engine_versions() -> dict[str, str]:
+    """The installed MuJoCo and OpenCV, as a results folder's run.json records them."""
+    return {"mujoco": mujoco.__version__, "opencv": cv2.__version__}
+
+
 def untested_engines() -> list[tuple[str, str, str]]:
     """(package, installed version, tested version(s)) for each of MuJoCo / OpenCV off the tested releases."""
     out = []
