@@ -30,6 +30,7 @@ import numpy as np
 from tactilereflex_gym.envs.registration import register_envs
 from tactilereflex_gym.experiments.phase1_calibration import ScriptedGrasp
 from tactilereflex_gym.sim.tactile import TactileConfig
+from tactilereflex_gym.sim.versions import engine_versions
 
 
 def _update(h: Any, obs: dict, info: dict) -> None:
@@ -86,11 +87,7 @@ def _pour_params() -> Path:
 
 def provenance() -> dict[str, str]:
     """What the hashes depend on besides the code: engine versions and the pour's calibration file."""
-    import cv2
-    import mujoco
-
-    return {"mujoco": mujoco.__version__, "opencv": cv2.__version__,
-            "pour_params_sha256": hashlib.sha256(_pour_params().read_bytes()).hexdigest()[:16]}
+    return {**engine_versions(), "pour_params_sha256": hashlib.sha256(_pour_params().read_bytes()).hexdigest()[:16]}
 
 
 def fingerprints(steps: int = DEFAULT_STEPS) -> dict[str, str]:
@@ -116,6 +113,9 @@ def main() -> None:
     mode.add_argument("--check", action="store_true", help=f"compare with {RECORD.name}; exit 1 on a difference")
     mode.add_argument("--write", action="store_true", help=f"record the current hashes in {RECORD.name}")
     args = ap.parse_args()
+    record = json.loads(RECORD.read_text()) if args.check else None
+    if record is not None and record["steps"] != args.steps:  # before the rollouts, not after them
+        sys.exit(f"{RECORD.name} was recorded with --steps {record['steps']}, not {args.steps}")
     current = fingerprints(args.steps)
     prov = provenance()
     for k, v in current.items():
@@ -124,10 +124,7 @@ def main() -> None:
     if args.write:
         RECORD.write_text(json.dumps({**prov, "steps": args.steps, "fingerprints": current}, indent=2) + "\n")
         print(f"recorded in {RECORD}")
-    elif args.check:
-        record = json.loads(RECORD.read_text())
-        if record["steps"] != args.steps:
-            sys.exit(f"{RECORD.name} was recorded with --steps {record['steps']}, not {args.steps}")
+    elif record is not None:
         diff = compare(record, current, prov)
         print("\n".join(["differs from the record:", *diff]) if diff else f"identical to {RECORD.name}")
         sys.exit(1 if diff else 0)

@@ -5,7 +5,7 @@ fingerprint and every experiment read the shipped 160x120 / 640x480 calibrations
 first; the learned policies of the stress suite are retrained on the new simulator before it runs.
 
     make regenerate                                  # everything (about 45 min on an idle 2-core machine)
-    .venv/bin/python tools/regenerate.py --list      # the stages and their commands
+    .venv/bin/python tools/regenerate.py --list      # the stages (--dry-run prints their commands)
     .venv/bin/python tools/regenerate.py --only fidelity stress
     .venv/bin/python tools/regenerate.py --from pour --dry-run
 

@@ -558,8 +558,9 @@ def calibrate_thresholds(
         theta_fit, *_ = _theta_s(fit_static, [e[2] for e in fit_events], slip_placement)
     else:
         theta_fit = theta_s
-    heldout = validate_theta_s(rec, theta_fit, test_events, nonslip & ~fit_frames)
-    heldout_static = validate_theta_s(rec, theta_fit, test_events, nonslip & (rec.event == "static") & ~fit_frames)
+    heldout_quiet = nonslip & ~fit_frames
+    heldout = validate_theta_s(rec, theta_fit, test_events, heldout_quiet)
+    heldout_static = validate_theta_s(rec, theta_fit, test_events, heldout_quiet & (rec.event == "static"))
     insample = validate_theta_s(rec, theta_s, events, nonslip)
     # disturbances labelled non-slip (press, release, ...) move the gel too; report, not score
     busy = _nonslip_mask(rec, events) | rec.slip_true

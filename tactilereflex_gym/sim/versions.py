@@ -46,8 +46,10 @@ def untested_engines() -> list[tuple[str, str, str]]:
 def warn_if_untested() -> None:
     """One ``UserWarning`` per process when MuJoCo or OpenCV is not a tested release."""
     global _warned
+    if _warned:
+        return
     off = untested_engines()
-    if _warned or not off:
+    if not off:
         return
     _warned = True
     warnings.warn(WARN_UNTESTED_ENGINE.format(
