@@ -47,3 +47,15 @@ def test_scorecards_of_different_versions_are_refused(tmp_path, capsys):
     assert capsys.readouterr().err.strip() == tool.ERR_KEYS.format(n=2)
     with pytest.raises(ValueError):
         tool.diff(tool.load(a), tool.load(b), ("a", "b"), 3)
+
+
+def test_a_missing_or_foreign_file_is_named(tmp_path, capsys):
+    tool = _tool()
+    a = _csv(tmp_path / "a.csv", [("x", "s", "1", "1", "", "", "in")])
+    assert tool.main([str(a), str(tmp_path / "nope.csv")]) == 2
+    assert capsys.readouterr().err.strip() == tool.ERR_READ.format(path=tmp_path / "nope.csv",
+                                                                   reason="No such file or directory")
+    other = tmp_path / "other.csv"
+    other.write_text("a,b\n1,2\n")
+    assert tool.main([str(a), str(other)]) == 2
+    assert capsys.readouterr().err.strip() == tool.ERR_READ.format(path=other, reason="no key / verdict columns")

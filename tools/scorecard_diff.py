@@ -15,12 +15,19 @@ import math
 import sys
 from pathlib import Path
 
+ERR_READ = "cannot read scorecard {path}: {reason} (pass the scorecard.csv a `tactilereflex fidelity` run wrote)"
 ERR_KEYS = "the two scorecards list different statistics ({n} keys only in one): compare runs of the same scorecard version"
 
 
 def load(path: str | Path) -> dict[str, dict[str, str]]:
-    with open(path, newline="") as fh:
-        return {row["key"]: row for row in csv.DictReader(fh)}
+    try:
+        with open(path, newline="") as fh:
+            rows = list(csv.DictReader(fh))
+    except OSError as exc:
+        raise ValueError(ERR_READ.format(path=path, reason=exc.strerror or exc)) from exc
+    if not rows or "key" not in rows[0] or "verdict" not in rows[0]:
+        raise ValueError(ERR_READ.format(path=path, reason="no key / verdict columns"))
+    return {row["key"]: row for row in rows}
 
 
 def _value(row: dict[str, str]) -> float:
