@@ -18,6 +18,10 @@ of a training step is split by timing the layers where they are called:
     SB3 update     PPO.train (epochs of minibatch gradient steps)
     SB3 rest       rollout buffer, callbacks, tensor conversion
 
+and it prints the CPU time spent in the compiled calls no Python speed-up can remove while the
+physics and the images stay the same (ENGINE_CALLS: mj_step, mj_multiRay, Farneback), with the
+bound that puts on a faster single-core step.
+
 With more workers (SubprocVecEnv, ``--workers 2``) it prints the steps/s and the scaling
 efficiency (steps/s with N workers / (N x steps/s with one)). ``--envs-per-worker K`` gives each
 worker process K envs stepped in turn (``policies/grouped_vec_env.py``; one worker: K envs in this
@@ -70,6 +74,33 @@ def _cpu_clock(acc: dict[str, float]) -> None:
     PPO.learn = learn
 
 
+ENGINE_CALLS = (("mujoco", "mj_step"), ("mujoco", "mj_multiRay"), ("cv2", "calcOpticalFlowFarneback"))
+"""The compiled calls a training step cannot do without while the physics and the images stay the
+same: MuJoCo's physics, the tactile rays, the paper's S_y flow."""
+
+
+def _time_engine(acc: dict[str, float]) -> None:
+    """Time every ENGINE_CALLS call, in whichever thread it runs (Farneback runs in the proxies'
+    worker thread too): their summed durations are the CPU time one core would spend in them."""
+    import importlib
+    import threading
+
+    lock = threading.Lock()
+    for module, name in ENGINE_CALLS:
+        mod = importlib.import_module(module)
+        fn = getattr(mod, name)
+
+        def wrapper(*args, _fn=fn, _key=f"engine:{name}", **kwargs):
+            t0 = time.perf_counter()
+            try:
+                return _fn(*args, **kwargs)
+            finally:
+                with lock:
+                    acc[_key] += time.perf_counter() - t0
+
+        setattr(mod, name, wrapper)
+
+
 def _instrument(acc: dict[str, float]) -> None:
     from stable_baselines3 import PPO
     from stable_baselines3.common.policies import ActorCriticPolicy
@@ -115,6 +146,7 @@ def measure(steps: int, workers: int, obs: str, breakdown: bool, envs_per_worker
     _cpu_clock(acc)
     if breakdown:
         _instrument(acc)
+        _time_engine(acc)
     with tempfile.TemporaryDirectory() as out:
         summary = train(_args(steps, workers, obs, out, envs_per_worker))
     res = {"workers": workers, "envs_per_worker": envs_per_worker, "steps": summary["total_timesteps"], "wall_s": summary["wall_s"],
@@ -136,6 +168,8 @@ def measure(steps: int, workers: int, obs: str, breakdown: bool, envs_per_worker
         }
         parts["SB3 rest"] = 1000.0 * summary["wall_s"] / n - sum(parts.values())
         res["ms_per_step"] = parts
+        res["engine_ms_per_step"] = {name: ms[f"engine:{name}"] for _, name in ENGINE_CALLS}
+        res["cpu_ms_per_step"] = 1000.0 * acc["learn_cpu"] / n
     return res
 
 
@@ -150,6 +184,12 @@ def _print(res: dict, label: str = "") -> None:
         for k, v in res["ms_per_step"].items():
             print(f"{tag}  {k:<28} {v:6.2f} ms  {100 * v / total:5.1f} %")
         print(f"{tag}  {'total':<28} {total:6.2f} ms")
+    if "engine_ms_per_step" in res:
+        eng, cpu = res["engine_ms_per_step"], res["cpu_ms_per_step"]
+        floor = sum(eng.values())
+        calls = ", ".join(f"{k} {v:.2f}" for k, v in eng.items())
+        print(f"{tag}engine calls, CPU ms per step: {calls} = {floor:.2f} of {cpu:.2f} ms; with every other part "
+              f"free, one core would train at most {cpu / floor:.2f}x faster")
 
 
 def main(argv: list[str] | None = None) -> int:

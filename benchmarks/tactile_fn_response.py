@@ -41,7 +41,7 @@ def fn_at(cup: str, effort: float, params: ReflexParams, size: tuple[int, int] =
         r = proxies.update(*sensor.render(w.data))
         fns.append(max(r.left.fn_raw, r.right.fn_raw))
     c = sensor.last_contacts[0]
-    return float(c.fn), float(np.median(fns)), int((sensor._depth(c, float(c.gap.min())) > 0).sum())
+    return float(c.fn), float(np.median(fns)), int((sensor._depth(c, float(c.gap.min()), 0) > 0).sum())
 
 
 def main() -> None:

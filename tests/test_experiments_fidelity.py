@@ -346,7 +346,7 @@ def test_a_diagnosis_is_shown_only_where_its_row_misses(tmp_path):
     assert "2 of the 2 misses have a measured cause (`experiments/fidelity_misses.py`)." in every
     assert "not diagnosed yet" not in every.lower()
     by = {r["key"]: r for r in csv.DictReader(scorecard.write_csv(missing, tmp_path / "s.csv").open())}
-    assert by["cross/fn_lr/soft"]["diagnosis"] == "Two identical sensors" and by[ref_free.key]["diagnosis"] == ""
+    assert by["cross/fn_lr/soft"]["diagnosis"] == "Two sensors that see the same contact" and by[ref_free.key]["diagnosis"] == ""
     inside = scorecard.ScoreRow(ref_a, Measurement(value=0.0, k=0, n=5), "in")
     assert inside.diagnosis is None and "Why the misses miss" not in scorecard.markdown([inside])
 

@@ -17,7 +17,7 @@ from tactilereflex_gym.sim.tactile import (
     TactileSensorModel,
     partial_slip_factor,
 )
-from tactilereflex_gym.sim.tactile_config import ERR_CONFIG, ERR_CONFIG_TYPE
+from tactilereflex_gym.sim.tactile_config import ERR_CONFIG, ERR_CONFIG_TYPE, RANDOMIZED_FIELDS
 from tactilereflex_gym.sim.tactile_contact import ERR_MISSING_NAME, PadContact
 from tactilereflex_gym.sim.tactile_testscene import build_test_scene
 
@@ -123,6 +123,36 @@ def test_randomisation_changes_parameters_within_the_spread():
         assert 0.8 <= ratio <= 1.2
         seen.add(round(ratio, 6))
     assert len(seen) == 3
+
+
+def test_each_sensor_unit_draws_its_own_parameters():
+    """Two hand-made sensors do not share a gel, an LED or a camera: with a spread each pad gets its
+    own draw, so a symmetric squeeze reads a different F_n on the two sides; without one both pads
+    are the configured model and read alike."""
+    model, _ = build_test_scene()
+    plain = TactileSensorModel(model, TactileConfig(width=160, height=120))
+    assert plain.pad_params[0] is plain.config and plain.pad_params[1] is plain.config
+    sensor = TactileSensorModel(model, TactileConfig(width=160, height=120, randomize=0.2))
+    sensor.reset(np.random.default_rng(3))
+    left, right = sensor.pad_params
+    assert sensor.params is left
+    base = TactileConfig()
+    for name in RANDOMIZED_FIELDS:
+        a, b = getattr(left, name) / getattr(base, name), getattr(right, name) / getattr(base, name)
+        assert a <= 1.2 and b <= 1.2 and (name == "background_grey" or min(a, b) >= 0.8)
+        assert a != b, name
+
+    def lr_gap(config, seed):
+        rig = Rig(config, seed=seed)
+        rig.squeeze(2.0)
+        r = rig.read(4)[-1]
+        return abs(math.log(r.left.fn_raw / r.right.fn_raw))
+
+    # without the cameras' exposure spread, so that only the units' own parameters differ
+    same = [lr_gap(TactileConfig(width=160, height=120, exposure_spread=0.0), s) for s in range(4)]
+    units = [lr_gap(TactileConfig(width=160, height=120, exposure_spread=0.0, randomize=0.3), s) for s in range(4)]
+    assert max(same) < 0.05            # the symmetric squeeze reads alike on identical units
+    assert np.mean(units) > 0.1 and min(units) > max(same)
 
 
 # ---------------------------------------------------------------------- what the images must do
@@ -232,7 +262,7 @@ def _hanging(squeeze_n: float, config: TactileConfig | None = None) -> Rig:
 
 def _contact_depth(rig: Rig, side: int) -> np.ndarray:
     c = rig.sensor.last_contacts[side]
-    return rig.sensor._depth(c, float(c.gap.min()))
+    return rig.sensor._depth(c, float(c.gap.min()), side)
 
 
 def _contact_area(rig: Rig, side: int) -> float:
@@ -251,7 +281,7 @@ def test_a_light_grip_shears_the_gel_further_per_newton_than_a_firm_one():
             per_newton.append(rig.sensor.gel_shear_m[side][1] / load)
             depth = _contact_depth(rig, side)
             _, cx, cy, _ = rig.sensor._moments(depth)
-            compliance = rig.sensor._compliances(depth, cx, cy)[0]
+            compliance = rig.sensor._compliances(depth, cx, cy, side)[0]
             assert per_newton[-1] == pytest.approx(compliance, rel=0.15)
         assert per_newton[0] > 1.15 * per_newton[1]
 
@@ -297,7 +327,7 @@ def test_the_gel_twists_as_mindlin_says_and_a_larger_contact_twists_less():
         r_px = radius_m * sensor.px_per_m
         disk = (np.hypot(sensor.gpx - cx, sensor.gpy - cy) <= r_px).astype(np.float32)
         area = np.count_nonzero(disk) * sensor.cell_area_m2
-        _, twist, _ = sensor._compliances(disk, cx, cy)
+        _, twist, _ = sensor._compliances(disk, cx, cy, 0)
         a = math.sqrt(area / math.pi)
         assert twist == pytest.approx(3.0 * g / (16.0 * a**3), rel=1e-9)  # the half-space bound applies
         twists.append(twist)

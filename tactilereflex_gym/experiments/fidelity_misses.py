@@ -108,15 +108,20 @@ DIAGNOSES: tuple[Diagnosis, ...] = (
         "docs/simulator.md, Limitations (Phase 2)",
     ),
     Diagnosis(
-        "Two identical sensors",
+        "Two sensors that see the same contact",
         ("cross/fn_lr/*", "cross/area_lr/*", "pour/lr_peak/*", "thresholds/f_lim/hard"),
         "The simulated sensors differ only by the drawn grasp geometry and exposure: 1.2-1.3x in F_n and "
-        "1.15x in contact area within a trial (paper 3-10x and 2-8x). No geometry within a cup's and a "
-        "placement's tolerances gives more on the crowned gel; the tactile model has no per-unit difference "
-        "between two hand-made sensors (gel thickness, LED, camera), the likelier cause. F_lim, P99.9 of the "
-        "static F_n of both sensors, takes the dominant sensor's tail: the paper's hard-cup static F_n spans "
-        "18-89 across trials and sensors and its F_lim is 100, the simulated one spans 41-61 and its P99.9 is "
-        "63 (1.27x the mean).",
+        "1.15x in contact area within a trial (paper 3-10x and 2-8x). Differences between the two units do "
+        "not close the gap: with every gel, LED and camera parameter drawn per unit within +-20 % (+-40 %), "
+        "F_n L/R is 1.5x (2.3x) on the soft cup and 1.4x (1.8x) on the hard one, contact area 1.2x (1.4x) "
+        "(benchmarks/sensor_unit_spread.py; the paper gives no unit spread, so the shipped units are "
+        "identical). The asymmetry lives in the contact area, which is geometric, as the paper notes "
+        "('geometry-dep.'): one real gel touched the soft wall over a sixth to an eighth of the other's area. "
+        "No geometry within a cup's and a placement's tolerances gives that on the simulated crowned gel (a "
+        "pad pitched 8 deg reads 1.7x less), and the crown is a modelling choice, not a measured MC-Tac "
+        "shape. F_lim, P99.9 of the static F_n of both sensors, takes the dominant sensor's tail: the paper's "
+        "hard-cup static F_n spans 18-89 across trials and sensors and its F_lim is 100, the simulated one "
+        "spans 41-61 and its P99.9 is 63 (1.27x the mean).",
         "docs/simulator.md, Limitations (L/R asymmetry)",
     ),
     Diagnosis(

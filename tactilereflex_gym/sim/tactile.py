@@ -149,13 +149,16 @@ class TactileSensorModel:
         """Re-draw the per-episode randomisation (sensor parameters, patterns, noise) from ``np_random``."""
         if not isinstance(np_random, np.random.Generator):
             raise TypeError(ERR_RNG.format(got=np_random))
-        self.params = self.config.randomized(np_random)
-        p = self.params
+        # two hand-made sensor units: each draws its own gel, LED and camera (identical when r = 0,
+        # which draws nothing, so the noise stream below is the same either way)
+        self.pad_params = (self.config.randomized(np_random), self.config.randomized(np_random))
+        self.params = self.pad_params[0]   # the left unit's (kept for callers that read one set)
+        c = self.config   # what both units share (vignetting, markers, exposure spread)
         seed = int(np_random.integers(2**63 - 1))
         rng = np.random.default_rng(seed)
         self._rng = np.random.default_rng(rng.integers(2**63 - 1))
         h, w = self.height, self.width
-        self.vignette = vignette_gain(h, w, p.vignette)
+        self.vignette = vignette_gain(h, w, c.vignette)
         self.textures, self.gels_v, self.noise = [], [], []
         # per pad, (x, y) tuples: the gel's tangential load after play, and the lagged one it shows
         self._load_state = [(0.0, 0.0), (0.0, 0.0)]
@@ -166,8 +169,8 @@ class TactileSensorModel:
         self._twist_rad = [0.0, 0.0]                # and its rotation about the gel normal
         self._load_ratio = [0.0, 0.0]               # how close each contact was to sliding
         self._last_time: float | None = None
-        markers = marker_layer(h, w, p.marker_spacing_m * self.px_per_m, p.marker_radius_m * self.px_per_m)
-        for _ in range(2):
+        markers = marker_layer(h, w, c.marker_spacing_m * self.px_per_m, c.marker_radius_m * self.px_per_m)
+        for p in self.pad_params:
             tile = tileable_noise(rng, TEXTURE_TEXELS, TEXELS_PER_FEATURE) * np.float32(p.texture_contrast_grey)
             # 2x2 copies of the periodic tile: coordinates shifted into [0, T) stay inside the image,
             # which keeps cv2.remap on its fast (no border handling) path
@@ -179,7 +182,7 @@ class TactileSensorModel:
             self.gels_v.append((gel * self.vignette).astype(np.float32))
             self.noise.append(NoiseBank(rng, h, w, p.noise_std_grey))
         # drawn after the patterns, so a change of the spread leaves the gels' patterns as they were
-        r = p.exposure_spread
+        r = c.exposure_spread
         self.exposure = tuple(float(x) for x in rng.uniform(1 - r, 1 + r, 2)) if r > 0 else (1.0, 1.0)
 
     @property
@@ -206,7 +209,7 @@ class TactileSensorModel:
         self.last_contacts = contacts
         t = float(data.time)
         dt = None if self._last_time is None or t < self._last_time else t - self._last_time
-        tau = self.params.shear_relaxation_s
+        tau = self.config.shear_relaxation_s   # not randomised: the same gel compound in both units
         self._lag = 1.0 if dt is None or tau <= 0 else 1.0 - math.exp(-dt / tau)
         self._last_time = t
         return self._render_pad(contacts[0], 0), self._render_pad(contacts[1], 1)
@@ -242,9 +245,9 @@ class TactileSensorModel:
         x, y, w, h = cv2.boundingRect(mask.view(np.uint8))
         return y, y + h, x, x + w
 
-    def _depth(self, c: PadContact, closest: float) -> np.ndarray:
+    def _depth(self, c: PadContact, closest: float, side: int) -> np.ndarray:
         """Local indentation per cell (m); ``closest`` is the smallest gap (misses are +inf)."""
-        p = self.params
+        p = self.pad_params[side]
         if not (c.fn > 0 and math.isfinite(closest)):
             return np.zeros((self.ny, self.nx), np.float32)
         delta = min(p.max_indent_m, p.indent_gain_m * c.fn ** p.indent_exponent)
@@ -257,7 +260,7 @@ class TactileSensorModel:
         """Tangential load (x, y) and twist the gel shows: play operators on the contact loads, then
         the viscoelastic lag; both reset when the pad loses contact. Scalar math on 2-vectors: the
         same values as numpy, a few microseconds less."""
-        p = self.params
+        p = self.pad_params[side]
         if not contact:
             self._load_state[side] = self._gel_load[side] = (0.0, 0.0)
             self._twist_state[side] = self._gel_twist[side] = 0.0
@@ -291,9 +294,9 @@ class TactileSensorModel:
                         [m[4] / total - cx * cy, m[5] / total - cy * cy]])
         return total, float(cx), float(cy), cov
 
-    def _tilt(self, depth: np.ndarray, ft: tuple[float, float], fn: float) -> np.ndarray:
+    def _tilt(self, depth: np.ndarray, ft: tuple[float, float], fn: float, side: int) -> np.ndarray:
         """Re-weight the depth linearly so its centroid moves by pressure_tilt_m * F_t / F_n."""
-        lever = self.params.pressure_tilt_m
+        lever = self.pad_params[side].pressure_tilt_m
         if lever <= 0 or fn <= 0 or not depth.any():
             return depth
         _, cx, cy, cov = self._moments(depth)
@@ -311,7 +314,7 @@ class TactileSensorModel:
         factor *= depth
         return factor.astype(np.float32)
 
-    def _compliances(self, pressure: np.ndarray, cx: float, cy: float) -> tuple[float, float, float]:
+    def _compliances(self, pressure: np.ndarray, cx: float, cy: float, side: int) -> tuple[float, float, float]:
         """The gel surface's shear (m/N) and twist (rad/(N*m)) compliance over the contact where
         ``pressure`` (a depth grid, centroid (cx, cy) in px) is positive: the thin layer's t / (G A)
         and t / (G J), A its area and J its polar moment, each bounded by the half-space's value for
@@ -323,13 +326,14 @@ class TactileSensorModel:
         rx = (self.gpx[cells] - cx) / self.px_per_m
         ry = (self.gpy[cells] - cy) / self.px_per_m
         polar = (float(rx @ rx + ry @ ry) + n * self.cell_area_m2 / 6.0) * self.cell_area_m2  # + each cell's own
-        c, t = self.params.gel_shear_compliance_m3_per_n, self.params.max_indent_m
+        p = self.pad_params[side]
+        c, t = p.gel_shear_compliance_m3_per_n, p.max_indent_m
         radius = math.sqrt(area / math.pi)
         return (c * min(1.0 / area, _MINDLIN_SHEAR / (t * radius)),
                 c * min(1.0 / polar, _MINDLIN_TWIST / (t * radius**3)), radius)
 
     def _render_pad(self, c: PadContact, side: int) -> np.ndarray:
-        p, rng = self.params, self._rng
+        p, rng = self.pad_params[side], self._rng
         closest = float(c.gap.min())   # NaN if any gap is NaN
         finite = (math.isfinite(c.fn) and math.isfinite(c.ft[0]) and math.isfinite(c.ft[1])
                   and math.isfinite(c.tz) and not math.isnan(closest))
@@ -337,11 +341,11 @@ class TactileSensorModel:
             warnings.warn(WARN_NONFINITE, RuntimeWarning, stacklevel=3)
             c = PadContact(0.0, np.zeros(2), 0.0, np.full_like(c.gap, np.inf), np.full_like(c.surf, np.nan))
             closest = math.inf
-        depth = self._depth(c, closest)
+        depth = self._depth(c, closest, side)
         contact = bool(depth.max() > 0)
         before, twist_before = self._gel_load[side], self._gel_twist[side]
         ft, tz = self._play(c, side, contact)
-        depth = self._tilt(depth, ft, c.fn) if contact else depth
+        depth = self._tilt(depth, ft, c.fn, side) if contact else depth
         z = rng.standard_normal(3)   # one draw per frame: gain flicker and the (x, y) jitter
         gain = self.exposure[side] * (1.0 + p.gain_flicker_std * float(z[0]))
         jx, jy = float(z[1]) * p.jitter_std_m * self.px_per_m, float(z[2]) * p.jitter_std_m * self.px_per_m
@@ -358,7 +362,7 @@ class TactileSensorModel:
         # incremental, as in Mindlin-Deresiewicz: contact area that joins after a load change carries
         # none of it, so tightening the grip at a constant load does not move the gel back. The
         # contact is that of the tilted pressure: cells the tilt unloads carry no load either
-        shear_c, twist_c, radius = self._compliances(depth, cxp, cyp)
+        shear_c, twist_c, radius = self._compliances(depth, cxp, cyp, side)
         ratio = _load_ratio(c, radius)
         if p.partial_slip:
             slip = partial_slip_factor(self._load_ratio[side], ratio)
@@ -390,11 +394,11 @@ class TactileSensorModel:
         img[rs, cs] += layer
         return cv2.addWeighted(img, gain, noise, 1.0, 0.0, dtype=cv2.CV_8U)
 
-    def _brightness(self, depth: np.ndarray) -> np.ndarray:
+    def _brightness(self, depth: np.ndarray, side: int) -> np.ndarray:
         """Brightness change of the pressed gel (grey levels) for local indentation ``depth`` (m):
         linear at small depth, saturating at ``depth_saturation_grey`` (bounded reflective-layer
         shading/occlusion), so the image's contact intensity grows sublinearly with load."""
-        p = self.params
+        p = self.pad_params[side]
         lin = (p.depth_gain_grey_per_mm * 1e3) * depth
         sat = p.depth_saturation_grey
         if sat <= 0:
@@ -408,13 +412,13 @@ class TactileSensorModel:
     def _contact_layer(self, c: PadContact, depth: np.ndarray, ux: np.ndarray, uy: np.ndarray,
                        side: int, roi: tuple[int, int, int, int]) -> np.ndarray:
         """Depth brightness + shading + object texture imprint in ``roi`` (grey levels, before vignette)."""
-        p = self.params
+        p = self.pad_params[side]
         half = 0.5 / self.cell_m
         gx_ = cv2.Sobel(depth, cv2.CV_32F, 1, 0, ksize=1, scale=half, borderType=cv2.BORDER_REPLICATE)
         gy_ = cv2.Sobel(depth, cv2.CV_32F, 0, 1, ksize=1, scale=half, borderType=cv2.BORDER_REPLICATE)
         light = (math.cos(p.light_angle_rad), math.sin(p.light_angle_rad))
         shade = np.empty((self.ny, self.nx, 2), np.float32)   # (overlay, texture visibility)
-        np.add(self._brightness(depth), p.shading_gain_grey * (gx_ * light[0] + gy_ * light[1]), out=shade[..., 0])
+        np.add(self._brightness(depth, side), p.shading_gain_grey * (gx_ * light[0] + gy_ * light[1]), out=shade[..., 0])
         shade[..., 1] = np.clip(depth / p.texture_full_depth_m, 0.0, 1.0)  # (clip into a strided view is slow)
         # the imprint lives on the gel surface, so it is carried by the gel's shear too (this is what
         # moves the centre of pressure when the tangential load changes)

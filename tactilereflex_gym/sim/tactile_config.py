@@ -15,8 +15,9 @@ import numpy as np
 ERR_CONFIG = "invalid TactileConfig: {reason}"
 ERR_CONFIG_TYPE = "TactileConfig.{name}={value!r} must be a finite number"
 
-# Fields scaled by one factor U(1 - r, 1 + r) each at reset() when ``randomize = r > 0``: the
-# physical and optical properties that differ between gels, cameras and lighting set-ups.
+# Fields scaled by one factor U(1 - r, 1 + r) each at reset() when ``randomize = r > 0``, drawn for
+# each sensor unit on its own: the physical and optical properties that differ between hand-made
+# gels, cameras and LEDs.
 RANDOMIZED_FIELDS = (
     "indent_gain_m",
     "gel_shear_compliance_m3_per_n",
@@ -149,7 +150,8 @@ class TactileConfig:
 
     # --- per-episode randomisation ---
     randomize: float = 0.0
-    """Relative spread r: each of RANDOMIZED_FIELDS is scaled by U(1-r, 1+r) at reset (0 = off)."""
+    """Relative spread r: each of RANDOMIZED_FIELDS is scaled by U(1-r, 1+r) at reset, for each of the two
+    sensors on its own (0 = off: both units identical)."""
 
     def __post_init__(self) -> None:
         self.validate()
