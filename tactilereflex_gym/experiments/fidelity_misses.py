@@ -227,7 +227,12 @@ DIAGNOSES: tuple[Diagnosis, ...] = (
         "the cup 'continuously slid within the gripper'). The pivot turns the cup about the axis through both "
         "pads, so both stay loaded: the weaker pad's lowest F_n averages 1.7 / 7.0 (paper 0.18 / 0.33, where "
         "the sliding cup nearly left one fingertip). A real gel creeps and slips partially before it slides, "
-        "so the real cup drifts from the start of the tilt; the simulated contact does not creep.",
+        "so the real cup drifts from the start of the tilt; the simulated contact does not creep. The gel's own "
+        "elasticity is not what is missing: with each physics pad on a hinge of the gel's Mindlin twist "
+        "stiffness (a probe, benchmarks/gel_twist_probe.py) the frozen 45 ml cup has turned 0.2-1.1 deg a "
+        "quarter into the execution (rigid pad: 0.1) and then pivots in the same burst (7-62 deg by half-way). "
+        "What the real slide has and the simulated one lacks is the slide's own dynamics: an elastomer's "
+        "friction rises with its sliding speed (Grosch 1963), MuJoCo's Coulomb friction does not.",
         "docs/simulator.md, Limitations (frozen pour)",
     ),
     Diagnosis(
