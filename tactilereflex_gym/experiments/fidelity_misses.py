@@ -232,7 +232,10 @@ DIAGNOSES: tuple[Diagnosis, ...] = (
         "stiffness (a probe, benchmarks/gel_twist_probe.py) the frozen 45 ml cup has turned 0.2-1.1 deg a "
         "quarter into the execution (rigid pad: 0.1) and then pivots in the same burst (7-62 deg by half-way). "
         "What the real slide has and the simulated one lacks is the slide's own dynamics: an elastomer's "
-        "friction rises with its sliding speed (Grosch 1963), MuJoCo's Coulomb friction does not.",
+        "friction rises with its sliding speed (Grosch 1963), MuJoCo's Coulomb friction does not. Where the "
+        "burst starts is set by the physical contact's torsional lever: a crest of sprung strips over the whole "
+        "crowned gel (benchmarks/crest_bed_probe.py) holds the frozen 90 ml cup 5/5, one over the 4 mm crest "
+        "fails it 0/5 without drops, as on the robot, but also lets the reflex's 45 ml cup pivot (2/5).",
         "docs/simulator.md, Limitations (frozen pour)",
     ),
     Diagnosis(
