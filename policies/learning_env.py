@@ -49,6 +49,10 @@ class LearningEnvConfig:
     tactile_resolution: tuple[int, int] | None = None
     """Full tactile frame size (h, w) the env renders and the reflex sees; None = the env's default
     (640x480). Smaller is faster, but the reflex thresholds must be calibrated at that size."""
+    tactile_randomize: float = 0.0
+    """Domain randomisation of the simulated sensors (``TactileConfig.randomize``): each sensor's gel,
+    LED and camera parameters scaled by U(1 - r, 1 + r), drawn per sensor at every reset; 0 = the
+    shipped model."""
     control_hz: float = 12.0
     horizon_steps: float = 240.0
     env_kwargs: dict[str, Any] = field(default_factory=dict)
@@ -75,11 +79,12 @@ def make_base_env(cfg: LearningEnvConfig, **overrides: Any) -> gym.Env:
         return ContractStubEnv(
             policy_tactile_size=cfg.policy_tactile_size, control_hz=cfg.control_hz, **kwargs
         )
-    if cfg.tactile_resolution is not None and "tactile" not in kwargs:
+    if (cfg.tactile_resolution is not None or cfg.tactile_randomize) and "tactile" not in kwargs:
         from tactilereflex_gym.sim.tactile import TactileConfig
 
-        h, w = cfg.tactile_resolution
-        kwargs["tactile"] = TactileConfig(width=int(w), height=int(h))
+        size = {} if cfg.tactile_resolution is None else {"width": int(cfg.tactile_resolution[1]),
+                                                           "height": int(cfg.tactile_resolution[0])}
+        kwargs["tactile"] = TactileConfig(**size, randomize=float(cfg.tactile_randomize))
     return gym.make(
         cfg.env_id, policy_tactile_size=tuple(cfg.policy_tactile_size), control_hz=cfg.control_hz, **kwargs
     )

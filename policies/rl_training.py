@@ -45,6 +45,9 @@ def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     p.add_argument("--tactile-size", type=int, nargs=2, default=(48, 64), metavar=("H", "W"))
     p.add_argument("--tactile-resolution", type=int, nargs=2, default=None, metavar=("H", "W"),
                    help="full tactile frames the env renders (default 480 640); calibrate --params at this size")
+    p.add_argument("--tactile-randomize", type=float, default=0.0, metavar="R",
+                   help="domain randomisation of the simulated sensors: each sensor's gel, LED and camera "
+                        "parameters scaled by U(1-R, 1+R), drawn per sensor at every reset (0: the shipped model)")
     p.add_argument("--horizon-steps", type=float, default=240.0, help="steps for phase = 1")
     p.add_argument("--n-envs", type=int, default=2)
     p.add_argument("--vec", choices=("subproc", "dummy"), default="subproc")
@@ -89,6 +92,7 @@ def config_from_args(args: argparse.Namespace) -> LearningEnvConfig:
         action_mode=args.action_mode,
         policy_tactile_size=tuple(args.tactile_size),
         tactile_resolution=tuple(args.tactile_resolution) if args.tactile_resolution else None,
+        tactile_randomize=args.tactile_randomize,
         horizon_steps=args.horizon_steps,
         env_kwargs=env_kwargs,
     )
