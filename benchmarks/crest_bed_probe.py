@@ -27,7 +27,6 @@ from __future__ import annotations
 import argparse
 import math
 import tempfile
-import warnings
 
 import numpy as np
 
@@ -120,19 +119,14 @@ def run(bed: str, what: list[str]) -> None:
                   f"slip {np.mean([x['slip_pct'] for x in m]):.1f} % of frames, max drift "
                   f"{np.round([x['drift_max_deg'] for x in m], 0).tolist()} deg", flush=True)
     if "calib" in what:
-        from tactilereflex_gym.experiments.fidelity_stats import CupCalibration, measure_calibration
-        from tactilereflex_gym.experiments.phase1_calibration import run_sim_calibration
-        from tactilereflex_gym.reflex.calibration import CalibrationRecording
-        from tactilereflex_gym.reflex.params import ReflexParams
+        from tactilereflex_gym.experiments.fidelity import CalibrationJob, calibrate_cup
+        from tactilereflex_gym.experiments.fidelity_stats import measure_calibration
         from tactilereflex_gym.sim.tactile import TactileConfig
 
-        with tempfile.TemporaryDirectory() as out, warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            res, paths = run_sim_calibration(cup="soft", out_dir=out, base=ReflexParams(), progress=False, workers=1,
-                                             tactile=TactileConfig(width=160, height=120))
-            cal = CupCalibration(cup="soft", params=res.params, recording=CalibrationRecording.load(paths["recording"]),
-                                 heldout=res.heldout, heldout_static=res.heldout_static)
-            meas = measure_calibration(cal)
+        # in this process (workers=1): spawned workers would build the unpatched model
+        with tempfile.TemporaryDirectory() as out:
+            meas = measure_calibration(calibrate_cup(CalibrationJob(
+                "soft", out, 6, 0, 20.0, False, workers=1, tactile=TactileConfig(width=160, height=120))))
         for key in ("thresholds/theta_s/soft", "cross/liftoff_peak/soft", "separation/push_n/soft"):
             print(f"{bed:<8} {key}: {meas[key].value:.3g} ({meas[key].detail})", flush=True)
 

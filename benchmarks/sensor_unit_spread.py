@@ -15,28 +15,19 @@ from __future__ import annotations
 
 import argparse
 import tempfile
-import warnings
 
 KEYS = ("cross/fn_lr", "cross/area_lr", "cross/fn_static", "thresholds/f_lim", "thresholds/theta_s",
         "separation/liftoff_min")
 
 
 def measure(cup: str, spread: float, workers: int) -> dict:
-    from tactilereflex_gym.experiments.fidelity import TACTILE_SIZE
-    from tactilereflex_gym.experiments.fidelity_stats import CupCalibration, measure_calibration
-    from tactilereflex_gym.experiments.phase1_calibration import run_sim_calibration
-    from tactilereflex_gym.reflex.calibration import CalibrationRecording
-    from tactilereflex_gym.reflex.params import ReflexParams
+    from tactilereflex_gym.experiments.fidelity import TACTILE_SIZE, CalibrationJob, calibrate_cup
+    from tactilereflex_gym.experiments.fidelity_stats import measure_calibration
     from tactilereflex_gym.sim.tactile import TactileConfig
 
-    with tempfile.TemporaryDirectory() as out, warnings.catch_warnings():
-        warnings.simplefilter("ignore")   # the calibration's fallback-rule notes: not what is measured here
-        res, paths = run_sim_calibration(
-            cup=cup, out_dir=out, base=ReflexParams(), progress=False, workers=workers,
-            tactile=TactileConfig(width=TACTILE_SIZE[0], height=TACTILE_SIZE[1], randomize=spread))
-        cal = CupCalibration(cup=cup, params=res.params, recording=CalibrationRecording.load(paths["recording"]),
-                             heldout=res.heldout, heldout_static=res.heldout_static, params_path=str(paths["params"]))
-        m = measure_calibration(cal)
+    tactile = TactileConfig(width=TACTILE_SIZE[0], height=TACTILE_SIZE[1], randomize=spread)
+    with tempfile.TemporaryDirectory() as out:   # the fidelity run's protocol: 6 episodes, 20 s holds, seeds 0-5
+        m = measure_calibration(calibrate_cup(CalibrationJob(cup, out, 6, 0, 20.0, False, workers, tactile=tactile)))
     return {k: m[f"{k}/{cup}"] for k in KEYS}
 
 

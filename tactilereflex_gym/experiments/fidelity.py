@@ -89,18 +89,20 @@ class CalibrationJob:
     workers: int | None = 1
     backend: str = "process"
     address: str | None = None
+    tactile: Any = None
+    """The sensor model (a ``TactileConfig``); None: the paper's TACTILE_SIZE frames, the fidelity run's."""
 
 
 def calibrate_cup(job: CalibrationJob) -> CupCalibration:
     """Run the Phase 1 protocol and calibration for one cup; the warnings become notes."""
     from tactilereflex_gym.sim.tactile import TactileConfig
 
+    tactile = job.tactile if job.tactile is not None else TactileConfig(width=TACTILE_SIZE[0], height=TACTILE_SIZE[1])
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         result, paths = run_sim_calibration(
             cup=job.cup, out_dir=job.out_dir, episodes=job.episodes, seed=job.seed,
-            static_hold_s=job.static_hold_s, base=ReflexParams(), progress=job.progress,
-            tactile=TactileConfig(width=TACTILE_SIZE[0], height=TACTILE_SIZE[1]),
+            static_hold_s=job.static_hold_s, base=ReflexParams(), progress=job.progress, tactile=tactile,
             workers=job.workers, backend=job.backend, address=job.address,
         )
     notes = list(dict.fromkeys(str(w.message) for w in caught))
