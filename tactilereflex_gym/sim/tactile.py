@@ -152,7 +152,6 @@ class TactileSensorModel:
         # two hand-made sensor units: each draws its own gel, LED and camera (identical when r = 0,
         # which draws nothing, so the noise stream below is the same either way)
         self.pad_params = (self.config.randomized(np_random), self.config.randomized(np_random))
-        self.params = self.pad_params[0]   # the left unit's (kept for callers that read one set)
         c = self.config   # what both units share (vignetting, markers, exposure spread)
         seed = int(np_random.integers(2**63 - 1))
         rng = np.random.default_rng(seed)
@@ -184,6 +183,11 @@ class TactileSensorModel:
         # drawn after the patterns, so a change of the spread leaves the gels' patterns as they were
         r = c.exposure_spread
         self.exposure = tuple(float(x) for x in rng.uniform(1 - r, 1 + r, 2)) if r > 0 else (1.0, 1.0)
+
+    @property
+    def params(self) -> TactileConfig:
+        """The left sensor's parameters of this episode (both sensors' when ``randomize`` is 0)."""
+        return self.pad_params[0]
 
     @property
     def gel_shear_m(self) -> tuple[tuple[float, float], tuple[float, float]]:
